@@ -1,0 +1,32 @@
+# flexlink: every target sets the workspace up first (idempotent, ~1 s when nothing changed).
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+ENV := source scripts/env.sh
+PYTEST_ARGS ?=
+RUNS_DIR ?= runs
+
+.PHONY: all setup run test bench lint clean
+
+all: test
+
+setup:
+	@bash scripts/bootstrap.sh
+
+## The main job: a 2 s closed-loop step to theta_d = 0.5 rad with the thesis' GA gains, through the
+## 1 kHz node graph (lockstep), recorded to a bag; prints the step metrics and where the bag and
+## plots went.
+run: setup
+	@$(ENV) && flexlink up --mode lockstep --duration 2 --setpoint 0.5 \
+	  --gains config/gains/thesis_ga.yaml --runs-dir $(RUNS_DIR) --report
+
+test: setup
+	@$(ENV) && python -m pytest $(PYTEST_ARGS)
+
+bench: setup
+	@$(ENV) && for b in bench/*.py; do echo "== $$b"; python "$$b"; done
+
+lint: setup
+	@$(ENV) && ruff check . && ruff format --check . && mypy
+
+clean:
+	rm -rf build install log .venv .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,1 @@
+"""Launch files, presets and gains, and the flexlink command line."""

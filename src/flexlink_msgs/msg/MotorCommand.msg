@@ -1,0 +1,4 @@
+# Controller output: the command voltage into the amplifier (thesis eq. 4.1, u).
+std_msgs/Header header
+uint64 tick         # the tick whose readings this command answers
+float64 voltage_v   # command voltage u [V]

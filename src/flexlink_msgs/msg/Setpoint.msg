@@ -1,0 +1,4 @@
+# Regulation target of the tip feedback controller (thesis eq. 4.1, theta_des).
+std_msgs/Header header
+float64 hub_angle_rad    # theta_des [rad]
+float64 tip_position_m   # L * theta_des [m]
