@@ -18,7 +18,6 @@ setup(
     description="Gain tuning by GA and BFO (thesis 4.2): fitness eq. 4.2, batch and graph backends, the tuner node.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-        ],
+        "console_scripts": [],
     },
 )

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 
 
 def test_first_order_response_closed_form() -> None:
-    # p = a (1 - exp(-t/tau)) below the target a: F = a^2 int exp(-2t/tau) = a^2 tau/2 (1-e^{-2T/tau})
+    # p = a (1 - exp(-t/tau)) stays below a: F = a^2 tau/2 (1 - exp(-2T/tau))
     a, tau, T = 0.11, 0.2, 2.0
     t = np.linspace(0, T, 20_001)
     f = mise_fitness(t, a * (1 - np.exp(-t / tau)), a)

@@ -1,7 +1,7 @@
-"""The tuning fitness: modified integral square error (MISE), thesis eq. 4.2.
+r"""The tuning fitness: modified integral square error (MISE), thesis eq. 4.2.
 
-.. math:: F = \\int_0^T K\\,(p(L,t) - L\\theta_d)^2\\,dt, \\quad
-          K = 1 \\text{ if } p \\le L\\theta_d, \\; K = 10 \\text{ if } p > L\\theta_d
+.. math:: F = \int_0^T K\,(p(L,t) - L\theta_d)^2\,dt, \quad
+          K = 1 \text{ if } p \le L\theta_d, \; K = 10 \text{ if } p > L\theta_d
 
 ``p(L, t)`` is the *measured* tip position ``L * theta_encoder + y_strain_gauge`` [m], so the
 same function scores a simulated and a real episode. ``F`` is in m^2 s.
