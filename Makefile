@@ -1,6 +1,6 @@
 # flexlink: every target sets the workspace up first (idempotent, ~1 s when nothing changed).
 SHELL := /bin/bash
-.SHELLFLAGS := -eu -o pipefail -c
+.SHELLFLAGS := -e -o pipefail -c
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 RUNS_DIR ?= runs

@@ -113,7 +113,7 @@ fi
 # modules need no rebuild; new entry points, data files and interfaces do).
 BUILD_INPUTS=$( { find src -type f \( -name package.xml -o -name setup.py -o -name setup.cfg \
     -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.launch.py' \) \
-    -print0 | sort -z | xargs -0 sha256sum; find config -type f | sort; find src -type l | sort; } \
+    -print0 | sort -z | xargs -0 sha256sum; find config -type f 2>/dev/null | sort; find src -type l | sort; } \
     | sha256sum | cut -c1-16)
 if ! fresh colcon "$BUILD_INPUTS$REQ_HASH" || [[ ! -f install/setup.bash ]]; then
   log "colcon build (~30 s)"; mkdir -p "$ROOT/build"
