@@ -15,7 +15,10 @@ setup(
     zip_safe=True,
     maintainer="flexlink maintainers",
     maintainer_email="maintainers@flexlink.dev",
-    description="Gain tuning by GA and BFO (thesis 4.2): fitness eq. 4.2, batch and graph backends, the tuner node.",
+    description=(
+        "Gain tuning by GA and BFO (thesis 4.2): fitness eq. 4.2, batch and graph backends, "
+        "the tuner node."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [],

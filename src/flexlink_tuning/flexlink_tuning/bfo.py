@@ -2,7 +2,7 @@
 
 Loops (Passino's ``l`` elimination-dispersal, ``k`` reproduction, ``j`` chemotaxis):
 
-- *Chemotaxis* (eq. 4.6): every bacterium tumbles, ``theta += C * phi`` with ``phi = Delta/|Delta|``,
+- *Chemotaxis* (eq. 4.6): every bacterium tumbles, ``theta += C * phi``, ``phi = Delta/|Delta|``,
   ``Delta ~ U[-1, 1]^p``, and is scored; while the new cost beats the previous one it swims on in
   the same direction, at most ``n_swim = 4`` steps. As in Passino's algorithm the tumble is kept
   even when it is worse. All bacteria move together, so each tumble and each swim step is one
