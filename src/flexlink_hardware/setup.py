@@ -15,10 +15,11 @@ setup(
     zip_safe=True,
     maintainer="flexlink maintainers",
     maintainer_email="maintainers@flexlink.dev",
-    description="Driver node for the real arm (Quanser Q8 board) with a register-level simulated board.",
+    description=(
+        "Driver node for the real arm (Quanser Q8 board) with a register-level simulated board."
+    ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-        ],
+        "console_scripts": [],
     },
 )
