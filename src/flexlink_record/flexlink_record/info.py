@@ -1,0 +1,238 @@
+"""``flexlink bag info``: topics, types, counts, duration, rates and gaps (missed ticks) of a bag.
+
+Per-tick topics (a type whose first fields are ``std_msgs/Header header`` and ``uint64 tick``,
+e.g. ``flexlink_msgs/EncoderReading``) are checked tick by tick: the tick is read straight from
+the CDR bytes (no full decode), episodes are split where the tick goes back (a reset), and a
+missed tick is a tick index inside an episode's range that never arrived. Other topics get a
+timing check: an interval longer than ``gap_factor`` times the median interval is a gap.
+Pure library.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flexlink_record.reader import BagReader
+
+__all__ = ["BagInfo", "TopicStats", "bag_info", "format_info", "read_tick", "tick_layout"]
+
+_MAX_GAPS = 20
+
+
+def tick_layout(msgdef: str) -> bool:
+    """Return True when a ``ros2msg`` definition starts with ``Header header`` + ``uint64 tick``."""
+    lines = [ln.split("#", 1)[0].strip() for ln in msgdef.split("=" * 80, 1)[0].splitlines()]
+    fields = [ln for ln in lines if ln and "=" not in ln]  # constants are not serialized
+    return (
+        len(fields) >= 2
+        and fields[0].split()[:2]
+        in (
+            ["std_msgs/Header", "header"],
+            ["Header", "header"],
+        )
+        and fields[1].split()[:2] == ["uint64", "tick"]
+    )
+
+
+def read_tick(data: bytes) -> tuple[int, int]:
+    """Read ``(tick, stamp_ns)`` from the CDR bytes of a ``Header header; uint64 tick; ...`` type.
+
+    Parameters
+    ----------
+    data : bytes
+        CDR (XCDR1, 4-byte encapsulation header) of the message.
+
+    Returns
+    -------
+    tuple of int
+        The tick index and ``header.stamp`` [ns].
+    """
+    little = data[1] == 1
+    end = "<" if little else ">"
+    sec, nsec, length = struct.unpack_from(end + "iII", data, 4)
+    pos = 16 + length
+    pos += (-(pos - 4)) % 8
+    (tick,) = struct.unpack_from(end + "Q", data, pos)
+    return int(tick), sec * 1_000_000_000 + nsec
+
+
+@dataclass
+class TopicStats:
+    """Statistics of one topic.
+
+    Attributes
+    ----------
+    name, msgtype : str
+        Topic and type.
+    count : int
+        Messages.
+    first_ns, last_ns : int
+        First and last log time [ns since the epoch].
+    rate_hz : float
+        ``(count - 1) / (last - first)`` [Hz]; NaN for fewer than 2 messages.
+    reliability, durability : str
+        Of the first offered QoS profile.
+    per_tick : bool
+        True when gaps are counted by tick.
+    episodes : int
+        Tick runs (a new one starts when the tick goes back).
+    missed_ticks : int
+        Ticks missing inside the episodes' ranges (per-tick topics).
+    duplicate_ticks : int
+        Ticks received more than once.
+    gaps : list of [int, int]
+        First missing ranges ``[first, last]`` of ticks, or for other topics ``[start_ns,
+        length_ns]`` of long intervals (at most 20 listed).
+    timing_gaps : int
+        Intervals longer than ``gap_factor`` x the median (other topics).
+    """
+
+    name: str
+    msgtype: str
+    count: int
+    first_ns: int = 0
+    last_ns: int = 0
+    rate_hz: float = float("nan")
+    reliability: str = ""
+    durability: str = ""
+    per_tick: bool = False
+    episodes: int = 0
+    missed_ticks: int = 0
+    duplicate_ticks: int = 0
+    gaps: list[list[int]] = field(default_factory=list)
+    timing_gaps: int = 0
+
+
+@dataclass
+class BagInfo:
+    """Summary of a bag (:func:`bag_info`)."""
+
+    path: str
+    start_ns: int
+    end_ns: int
+    duration_s: float
+    message_count: int
+    topics: list[TopicStats]
+    run_metadata: dict[str, Any]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return a JSON-ready dict (NaN rates become None)."""
+        out = asdict(self)
+        for topic in out["topics"]:
+            if topic["rate_hz"] != topic["rate_hz"]:
+                topic["rate_hz"] = None
+        return out
+
+
+def _tick_stats(stats: TopicStats, ticks: np.ndarray) -> None:
+    if ticks.size == 0:
+        return
+    breaks = np.flatnonzero(np.diff(ticks) < 0) + 1
+    segments = np.split(ticks, breaks)
+    stats.episodes = len(segments)
+    for seg in segments:
+        unique = np.unique(seg)
+        stats.duplicate_ticks += int(seg.size - unique.size)
+        stats.missed_ticks += int(unique[-1] - unique[0] + 1 - unique.size)
+        jumps = np.flatnonzero(np.diff(unique) > 1)
+        for j in jumps[: max(0, _MAX_GAPS - len(stats.gaps))]:
+            stats.gaps.append([int(unique[j] + 1), int(unique[j + 1] - 1)])
+
+
+def _time_stats(stats: TopicStats, times: np.ndarray, gap_factor: float) -> None:
+    if times.size < 3:
+        return
+    dt = np.diff(times)
+    median = float(np.median(dt))
+    if median <= 0:
+        return
+    long = np.flatnonzero(dt > gap_factor * median)
+    stats.timing_gaps = int(long.size)
+    stats.gaps = [[int(times[j]), int(dt[j])] for j in long[:_MAX_GAPS]]
+
+
+def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
+    """Read a bag and summarise it (one pass over the messages).
+
+    Parameters
+    ----------
+    path : str or Path
+        Bag directory or ``.mcap`` file.
+    gap_factor : float, optional
+        A non-tick topic's interval counts as a gap above this multiple of its median interval.
+    """
+    if not gap_factor > 1.0:
+        raise ValueError(f"gap_factor={gap_factor!r} must be > 1")
+    with BagReader(path) as reader:
+        tick_topics = {n for n, t in reader.topics.items() if tick_layout(t.msgdef)}
+        times: dict[str, list[int]] = {n: [] for n in reader.topics}
+        ticks: dict[str, list[int]] = {n: [] for n in tick_topics}
+        for message in reader.messages():
+            times[message.topic].append(message.log_time_ns)
+            if message.topic in tick_topics:
+                ticks[message.topic].append(read_tick(message.data)[0])
+        topics: list[TopicStats] = []
+        for name, info in reader.topics.items():
+            t = np.asarray(times[name], dtype=np.int64)
+            qos = info.offered_qos_profiles[0] if info.offered_qos_profiles else {}
+            stats = TopicStats(
+                name,
+                info.msgtype,
+                int(t.size),
+                reliability=str(qos.get("reliability", "")),
+                durability=str(qos.get("durability", "")),
+                per_tick=name in tick_topics,
+            )
+            if t.size:
+                stats.first_ns, stats.last_ns = int(t[0]), int(t[-1])
+                if t.size > 1 and t[-1] > t[0]:
+                    stats.rate_hz = (t.size - 1) / ((t[-1] - t[0]) * 1e-9)
+            if name in tick_topics:
+                _tick_stats(stats, np.asarray(ticks[name], dtype=np.int64))
+            else:
+                _time_stats(stats, t, gap_factor)
+            topics.append(stats)
+        return BagInfo(
+            str(path),
+            reader.start_ns,
+            reader.end_ns,
+            reader.duration_ns * 1e-9,
+            reader.message_count,
+            topics,
+            reader.run_metadata(),
+        )
+
+
+def format_info(info: BagInfo) -> str:
+    """Return the human-readable text of ``flexlink bag info``."""
+    lines = [
+        f"bag:       {info.path}",
+        f"duration:  {info.duration_s:.3f} s",
+        f"messages:  {info.message_count}",
+    ]
+    if info.run_metadata:
+        keys = ", ".join(sorted(info.run_metadata))
+        lines.append(f"run:       {keys}")
+    width = max([len(t.name) for t in info.topics] + [5])
+    twidth = max([len(t.msgtype) for t in info.topics] + [4])
+    lines.append("")
+    lines.append(f"{'topic':<{width}}  {'type':<{twidth}}  {'count':>8}  {'rate Hz':>9}  gaps")
+    for t in info.topics:
+        rate = f"{t.rate_hz:9.2f}" if t.rate_hz == t.rate_hz else f"{'-':>9}"
+        if t.per_tick:
+            gap = f"{t.missed_ticks} missed ticks in {t.episodes} episode(s)"
+            if t.duplicate_ticks:
+                gap += f", {t.duplicate_ticks} duplicates"
+            if t.gaps:
+                gap += "; first: " + ", ".join(
+                    f"{a}" if a == b else f"{a}-{b}" for a, b in t.gaps[:5]
+                )
+        else:
+            gap = f"{t.timing_gaps} long intervals" if t.count > 2 else "-"
+        lines.append(f"{t.name:<{width}}  {t.msgtype:<{twidth}}  {t.count:>8}  {rate}  {gap}")
+    return "\n".join(lines)
