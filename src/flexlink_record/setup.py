@@ -19,6 +19,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "foxglove_bridge = flexlink_record.foxglove_bridge_node:main",
+            "recorder = flexlink_record.recorder_node:main",
         ],
     },
 )

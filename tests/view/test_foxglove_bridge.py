@@ -1,0 +1,288 @@
+"""The Foxglove bridge: a real bridge process, a real rclpy publisher, a real WebSocket client.
+
+The client decodes the CDR it receives with ``mcap_ros2`` from the schema the bridge advertised
+and must get back exactly the values the publisher sent, tick by tick.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+import rclpy
+import websockets
+from flexlink_record.foxglove_bridge import (
+    BridgeError,
+    parameter_name,
+    split_parameter_name,
+    to_foxglove_parameter,
+)
+from flexlink_record.foxglove_bridge_node import subscription_qos
+from flexlink_sim.node_support import COMMAND_QOS, SENSOR_QOS
+from mcap_ros2._dynamic import generate_dynamic
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from view_support import SUBPROTOCOLS, FoxgloveClient
+
+from flexlink_msgs.msg import EncoderReading, MotorCommand, PlantGroundTruth, StrainGaugeReading
+
+pytestmark = pytest.mark.graph
+
+NS = "/flexlink"
+N_TICKS = 200
+
+
+def encoder_value(j: int) -> float:
+    return 0.3 * math.sin(0.01 * j)
+
+
+def deflection_value(j: int) -> float:
+    return 1e-3 * math.cos(0.02 * j)
+
+
+def voltage_value(j: int) -> float:
+    return 2.0 - 0.01 * j
+
+
+class FakePlant(Node):
+    """Publishes the per-tick plant messages with values known from the tick index."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__("plant", namespace=NS, context=context)
+        self.declare_parameter("kp", 2.5)
+        self.declare_parameter("model", "amm")
+        self.encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+        self.strain = self.create_publisher(StrainGaugeReading, "strain_gauge", SENSOR_QOS)
+        self.truth = self.create_publisher(PlantGroundTruth, "ground_truth", SENSOR_QOS)
+        self.command = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
+
+    def publish_tick(self, j: int) -> None:
+        sec, nsec = divmod(j * 1_000_000, 1_000_000_000)
+        enc = EncoderReading(tick=j, counts=j * 3, counts_per_rev=4096, angle_rad=encoder_value(j))
+        enc.header.stamp.sec, enc.header.stamp.nanosec = sec, nsec
+        enc.header.frame_id = "hub"
+        self.encoder.publish(enc)
+        sg = StrainGaugeReading(tick=j, bridge_voltage_v=0.5, tip_deflection_m=deflection_value(j))
+        sg.header.stamp.sec, sg.header.stamp.nanosec = sec, nsec
+        self.strain.publish(sg)
+        gt = PlantGroundTruth(
+            tick=j,
+            model="amm",
+            hub_angle_rad=encoder_value(j),
+            coordinates=[deflection_value(j), 0.25 * j],
+            tip_deflection_m=deflection_value(j),
+            tip_position_m=0.9 * encoder_value(j) + deflection_value(j),
+        )
+        gt.header.stamp.sec, gt.header.stamp.nanosec = sec, nsec
+        self.truth.publish(gt)
+        self.command.publish(MotorCommand(tick=j, voltage_v=voltage_value(j)))
+
+
+@pytest.fixture
+def plant() -> Iterator[FakePlant]:
+    context = Context()
+    rclpy.init(context=context)
+    node = FakePlant(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def wait_for(predicate: Any, timeout_s: float = 20.0) -> None:
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > end:
+            raise TimeoutError("condition not met in time")
+        time.sleep(0.01)
+
+
+TOPICS = {
+    f"{NS}/encoder": ("flexlink_msgs/msg/EncoderReading", "encoder"),
+    f"{NS}/strain_gauge": ("flexlink_msgs/msg/StrainGaugeReading", "strain"),
+    f"{NS}/ground_truth": ("flexlink_msgs/msg/PlantGroundTruth", "truth"),
+    f"{NS}/motor_voltage": ("flexlink_msgs/msg/MotorCommand", "command"),
+}
+
+
+async def _episode(port: int, plant: FakePlant) -> tuple[FoxgloveClient, dict[int, str]]:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS) as ws:
+        assert ws.subprotocol in SUBPROTOCOLS
+        client = FoxgloveClient(ws)
+        await client.until(lambda: all(client.channel_of(t) for t in TOPICS))
+        # Lazy: no ROS subscription before a client subscribes (no cost for unwatched topics).
+        assert plant.encoder.get_subscription_count() == 0
+        subs: dict[int, str] = {}
+        for i, topic in enumerate(TOPICS, start=1):
+            channel = client.channel_of(topic)
+            assert channel is not None
+            assert channel["encoding"] == "cdr"
+            assert channel["schemaEncoding"] == "ros2msg"
+            assert channel["schemaName"] == TOPICS[topic][0]
+            subs[i] = topic
+        await client.send(
+            {
+                "op": "subscribe",
+                "subscriptions": [
+                    {"id": i, "channelId": client.channel_of(t)["id"]} for i, t in subs.items()
+                ],
+            }
+        )
+        for attr in ("encoder", "strain", "truth", "command"):
+            pub = getattr(plant, attr)
+            await client.until(lambda pub=pub: pub.get_subscription_count() >= 1)
+        for j in range(N_TICKS):  # one episode: ticks 0..N-1 at ~500 Hz
+            plant.publish_tick(j)
+            await client.pump(0.002)
+        await client.until(
+            lambda: (
+                sum(1 for m in client.messages if subs[m[0]].endswith("motor_voltage"))
+                >= N_TICKS * 0.9
+            ),
+            timeout_s=10,
+        )
+        await client.pump(0.3)
+        # Unsubscribing removes the ROS subscription again.
+        await client.send({"op": "unsubscribe", "subscriptionIds": list(subs)})
+        await client.until(lambda: plant.encoder.get_subscription_count() == 0)
+        return client, subs
+
+
+def test_cdr_messages_arrive_unchanged_and_decode_to_the_published_values(
+    bridge: tuple[int, Any], plant: FakePlant
+) -> None:
+    port, _proc = bridge
+    client, subs = asyncio.run(_episode(port, plant))
+    decoders = {}
+    for topic in TOPICS:
+        channel = client.channel_of(topic)
+        assert channel is not None
+        decoders[topic] = generate_dynamic(channel["schemaName"], channel["schema"])[
+            channel["schemaName"]
+        ]
+    by_topic: dict[str, dict[int, Any]] = {t: {} for t in TOPICS}
+    for sub_id, log_time, payload in client.messages:
+        msg = decoders[subs[sub_id]](payload)
+        by_topic[subs[sub_id]][msg.tick] = msg
+        assert log_time > 0
+    for topic, msgs in by_topic.items():
+        # Best effort on one machine: allow a few drops, never a wrong value.
+        assert len(msgs) >= 0.9 * N_TICKS, f"{topic}: only {len(msgs)} of {N_TICKS} ticks"
+        assert set(msgs) <= set(range(N_TICKS))
+    for j, enc in by_topic[f"{NS}/encoder"].items():
+        assert enc.angle_rad == encoder_value(j)
+        assert enc.counts == 3 * j and enc.counts_per_rev == 4096
+        assert enc.header.frame_id == "hub"
+        assert enc.header.stamp.sec * 1_000_000_000 + enc.header.stamp.nanosec == j * 1_000_000
+    for j, sg in by_topic[f"{NS}/strain_gauge"].items():
+        assert sg.tip_deflection_m == deflection_value(j)
+        assert sg.bridge_voltage_v == 0.5
+    for j, gt in by_topic[f"{NS}/ground_truth"].items():
+        assert gt.model == "amm"
+        assert list(gt.coordinates) == [deflection_value(j), 0.25 * j]
+        assert gt.tip_position_m == 0.9 * encoder_value(j) + deflection_value(j)
+    for j, cmd in by_topic[f"{NS}/motor_voltage"].items():
+        assert cmd.voltage_v == voltage_value(j)
+
+
+async def _parameters(port: int, plant: FakePlant) -> tuple[dict[str, Any], dict[str, Any]]:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS) as ws:
+        client = FoxgloveClient(ws)
+        await client.until(lambda: any(op.get("op") == "serverInfo" for op in client.json_ops))
+        info = next(op for op in client.json_ops if op.get("op") == "serverInfo")
+        assert "parameters" in info["capabilities"]
+
+        def reply(request_id: str) -> dict[str, Any] | None:
+            return next((op for op in client.json_ops if op.get("id") == request_id), None)
+
+        # The bridge discovers the node through the graph; ask until its parameters show up.
+        got: dict[str, Any] = {}
+        for attempt in range(50):
+            rid = f"get{attempt}"
+            await client.send({"op": "getParameters", "parameterNames": [], "id": rid})
+            await client.until(lambda rid=rid: reply(rid) is not None)
+            got = {p["name"]: p for p in reply(rid)["parameters"]}  # type: ignore[index]
+            if "/flexlink/plant.kp" in got:
+                break
+            await client.pump(0.1)
+        await client.send(
+            {
+                "op": "setParameters",
+                "parameters": [{"name": "/flexlink/plant.kp", "value": 4.0, "type": "float64"}],
+                "id": "set1",
+            }
+        )
+        await client.until(lambda: reply("set1") is not None, timeout_s=10)
+        after = {p["name"]: p for p in reply("set1")["parameters"]}  # type: ignore[index]
+        return got, after
+
+
+def test_node_parameters_are_visible_and_settable(
+    bridge: tuple[int, Any], plant: FakePlant
+) -> None:
+    port, _proc = bridge
+    got, after = asyncio.run(_parameters(port, plant))
+    assert got["/flexlink/plant.kp"]["value"] == 2.5
+    assert got["/flexlink/plant.model"]["value"] == "amm"
+    assert after["/flexlink/plant.kp"]["value"] == 4.0
+    wait_for(lambda: plant.get_parameter("kp").value == 4.0, timeout_s=5)
+    assert isinstance(plant.get_parameter("kp").value, float)
+
+
+def test_bridge_stops_cleanly_on_sigterm(bridge: tuple[int, Any]) -> None:
+    _port, proc = bridge
+    proc.terminate()
+    assert proc.wait(timeout=10) == 0
+
+
+def test_parameter_names_round_trip() -> None:
+    assert parameter_name("/flexlink/controller", "kp") == "/flexlink/controller.kp"
+    assert split_parameter_name("/flexlink/controller.kp") == ("/flexlink/controller", "kp")
+    assert split_parameter_name("/a/b.c.d") == ("/a/b", "c.d")
+    for bad in ("kp", "/flexlink/controller", "/flexlink/controller.", "/flexlink/.kp"):
+        with pytest.raises(BridgeError, match="is not"):
+            split_parameter_name(bad)
+
+
+def test_parameters_keep_their_ros_types() -> None:
+    assert to_foxglove_parameter("/n.f", 2.0).get_value() == 2.0
+    assert to_foxglove_parameter("/n.f", 2.0).type is not None  # float64 hint, not an integer
+    assert to_foxglove_parameter("/n.i", 2).type is None
+    assert to_foxglove_parameter("/n.l", [1.0, 2.0]).get_value() == [1.0, 2.0]
+    with pytest.raises(BridgeError, match="object"):
+        to_foxglove_parameter("/n.o", object())
+
+
+def test_subscription_qos_matches_every_publisher() -> None:
+    latched = subscription_qos([True], [True])
+    assert latched.reliability == ReliabilityPolicy.RELIABLE
+    assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    for reliable, transient in (
+        ([False], [False]),
+        ([True, False], [True, True]),
+        ([True], [False]),
+    ):
+        qos = subscription_qos(reliable, transient)
+        assert qos.reliability == ReliabilityPolicy.BEST_EFFORT
+        assert qos.durability == DurabilityPolicy.VOLATILE
