@@ -18,8 +18,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from flexlink_sim.params import PlantParams, StrainGaugeParams
 
 from flexlink_hardware.board import (
     Q8_ADC,
@@ -30,6 +32,7 @@ from flexlink_hardware.board import (
     BoardWiring,
     ClockedBoard,
 )
+from flexlink_sim import sensors
 
 __all__ = ["ArmIO", "DriverError", "DriverSettings", "Reading"]
 
@@ -50,9 +53,10 @@ class DriverSettings:
         Encoder counts per hub revolution (4096, thesis 3.3.2).
     amplifier_gain_a_v : float
         Current amplifier gain [A/V] (0.5, Table 3.4): DAC volts = current / gain.
-    deflection_per_volt_m_v : float
-        Tip deflection per volt of amplified bridge output [m/V] (eq. 3.41 with the bridge
-        constants of the preset), see :meth:`from_params`.
+    strain_gauge : StrainGaugeParams
+        Bridge constants of the preset (volts per strain).
+    gauge_to_tip_m, thickness_m : float
+        ``L_b`` and ``T`` of eq. 3.41 [m].
     limit_low_rad, limit_high_rad : float
         Hub angles of the limit switches [rad] (used by homing; the switches are read as lines).
     max_hub_rate_rad_s : float
@@ -66,13 +70,40 @@ class DriverSettings:
     dt_s: float
     counts_per_rev: int
     amplifier_gain_a_v: float
-    deflection_per_volt_m_v: float
+    strain_gauge: StrainGaugeParams
+    gauge_to_tip_m: float
+    thickness_m: float
     limit_low_rad: float
     limit_high_rad: float
     max_hub_rate_rad_s: float = 50.0
     wiring: BoardWiring = field(default_factory=BoardWiring)
     adc: AnalogFormat = Q8_ADC
     dac: AnalogFormat = Q8_DAC
+
+    @classmethod
+    def from_params(cls, params: PlantParams, dt_s: float, **overrides: Any) -> DriverSettings:
+        """Build the settings of the arm described by a preset (the same values the sim plant uses).
+
+        ``overrides`` replace any other field (``wiring``, ``max_hub_rate_rad_s``, ...).
+        """
+        return cls(
+            dt_s=dt_s,
+            counts_per_rev=params.encoder.counts_per_rev,
+            amplifier_gain_a_v=params.amplifier.current_gain_a_v,
+            strain_gauge=params.strain_gauge,
+            gauge_to_tip_m=params.link.length_m - params.strain_gauge.position_m,
+            thickness_m=params.link.thickness_m,
+            limit_low_rad=params.limits.low_rad,
+            limit_high_rad=params.limits.high_rad,
+            **overrides,
+        )
+
+    def deflection_m(self, bridge_voltage_v: float) -> float:
+        """Calibrated tip deflection of eq. 3.41 from an offset-corrected bridge voltage [m]."""
+        strain = sensors.strain_from_bridge(np.array([bridge_voltage_v]), self.strain_gauge)
+        return float(
+            sensors.deflection_from_strain(strain, self.gauge_to_tip_m, self.thickness_m)[0]
+        )
 
     @property
     def rad_per_count(self) -> float:
@@ -210,7 +241,7 @@ class ArmIO:
             counts=counts,
             angle_rad=counts * s.rad_per_count,
             bridge_voltage_v=bridge,
-            tip_deflection_m=bridge * s.deflection_per_volt_m_v,
+            tip_deflection_m=s.deflection_m(bridge),
             limit_low=bool(lines[0]) == active,
             limit_high=bool(lines[1]) == active,
         )

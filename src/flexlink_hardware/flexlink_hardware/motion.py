@@ -122,7 +122,7 @@ class HubMove:
                     and dmax <= s.still_deflection_m
                     and dspan <= s.still_deflection_m
                 )
-        return 0.0 if self.done else u
+        return u
 
 
 class LimitHoming:
