@@ -175,6 +175,7 @@ def run(
     budget: int | None = None,
     checkpoint: Path | None = None,
     callback: Callable[[dict[str, Any]], None] | None = None,
+    extra_settings: dict[str, Any] | None = None,
 ) -> TuningResult:
     """Drive ``optimizer`` to the end, checkpointing after every iteration.
 
@@ -192,6 +193,8 @@ def run(
         JSON checkpoint file; if it exists and matches the settings the run resumes from it.
     callback : callable, optional
         Called with each new history record (progress bar, ROS topic).
+    extra_settings : dict, optional
+        More JSON-able settings a checkpoint must match to resume (backend, episode, fitness).
 
     Returns
     -------
@@ -200,7 +203,7 @@ def run(
     """
     if budget is not None and budget < 1:
         raise TuningError(f"budget must be >= 1 evaluation, got {budget}")
-    settings = {**optimizer.settings(), "budget": budget}
+    settings = {**optimizer.settings(), "budget": budget, **(extra_settings or {})}
     state = load_checkpoint(checkpoint, settings) if checkpoint is not None else None
     resumed = state is not None
     if state is None:
