@@ -1,0 +1,352 @@
+"""The ``recorder`` node: record the graph's topics into a rosbag2 MCAP bag.
+
+``ros2 run flexlink_record recorder [--ros-args -p output_dir:=runs -p scenario:=step]``
+
+Subscribes, with raw (serialized) subscriptions, to every topic that matches ``include`` and no
+``exclude`` pattern, also to topics that appear later (a discovery timer), with the type from
+``get_topic_names_and_types`` and a QoS compatible with all publishers; the callback only hands
+the CDR bytes and a receive time to :class:`~flexlink_record.writer.BagWriter`. The run's metadata
+(``run_metadata_file`` from ``flexlink up``: preset, gains, model; software versions; the recorder's
+own parameters) goes into the MCAP Metadata record ``flexlink_run``, and the parameters of every
+node under ``parameter_namespace`` into ``flexlink_parameters``. Ctrl-C / SIGTERM finalize the bag.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from flexlink_sim.node_support import ParamSpec, declare_parameters, validate_parameters
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.client import Client
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from flexlink_record.errors import BagError
+from flexlink_record.metadata import INFINITE_DURATION
+from flexlink_record.recording import (
+    DEFAULT_EXCLUDE,
+    DEFAULT_INCLUDE,
+    TopicFilter,
+    bag_name,
+    load_run_metadata_file,
+    software_versions,
+    subscription_policy,
+)
+from flexlink_record.writer import BagWriter, WriterOptions
+
+__all__ = ["RECORDER_PARAMS", "RecorderNode", "main", "qos_to_dict"]
+
+#: The recorder's parameters (one declaration: node, docs and tests read it).
+RECORDER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("output_dir", "runs", "Runs directory; the bag is created inside it", read_only=True),
+    ParamSpec(
+        "bag_name", "", "Bag directory name; empty: <YYYYmmdd_HHMMSS>_<scenario> (UTC)",
+        read_only=True,
+    ),
+    ParamSpec("scenario", "run", "Scenario name used in the bag name and metadata", read_only=True),
+    ParamSpec("include", list(DEFAULT_INCLUDE), "Topic patterns to record (fnmatch)",
+              read_only=True),
+    ParamSpec("exclude", list(DEFAULT_EXCLUDE), "Topic patterns never recorded (fnmatch)",
+              read_only=True),
+    ParamSpec("discovery_period_s", 0.5, "How often new topics and nodes are looked for [s]",
+              0.05, 60.0, read_only=True),
+    ParamSpec("chunk_size_bytes", 1 << 20, "Close an MCAP chunk at this uncompressed size [bytes]",
+              1024, 1 << 30, read_only=True),
+    ParamSpec("chunk_duration_s", 0.5,
+              "Close an MCAP chunk when its oldest message is this old [s]: loss bound on a kill",
+              0.001, 3600.0, read_only=True),
+    ParamSpec("fsync_period_s", 1.0, "fsync the bag at least this often [s]; 0: every chunk",
+              0.0, 3600.0, read_only=True),
+    ParamSpec("compression", "zstd", "MCAP chunk compression", choices=("zstd", "lz4", "none"),
+              read_only=True),
+    ParamSpec("min_free_bytes", 64 << 20, "Refuse to start with less free disk space [bytes]",
+              0, 1 << 50, read_only=True),
+    ParamSpec("queue_depth", 1000, "Depth of each recording subscription's queue [messages]",
+              1, 100000, read_only=True),
+    ParamSpec("run_metadata_file", "",
+              "YAML/JSON mapping stored as run metadata (preset, gains, model); empty: none",
+              read_only=True),
+    ParamSpec("parameter_namespace", "/flexlink",
+              "Record the parameters of every node under this namespace; empty: none",
+              read_only=True),
+    ParamSpec("executor", "events", "rclpy executor", choices=("events", "single"),
+              read_only=True),
+)  # fmt: skip
+
+_POLICY = {
+    "reliable": ReliabilityPolicy.RELIABLE,
+    "best_effort": ReliabilityPolicy.BEST_EFFORT,
+    "volatile": DurabilityPolicy.VOLATILE,
+    "transient_local": DurabilityPolicy.TRANSIENT_LOCAL,
+}
+
+
+def _duration(value: Any) -> dict[str, int]:
+    ns = int(getattr(value, "nanoseconds", 0))
+    if ns >= 2**63 - 1 or ns < 0:
+        return dict(INFINITE_DURATION)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
+    """Return an rclpy QoS profile in rosbag2 metadata-v9 form (lower-case policy names)."""
+    return {
+        "history": qos.history.name.lower(),
+        "depth": int(qos.depth),
+        "reliability": qos.reliability.name.lower(),
+        "durability": qos.durability.name.lower(),
+        "deadline": _duration(qos.deadline),
+        "lifespan": _duration(qos.lifespan),
+        "liveliness": qos.liveliness.name.lower(),
+        "liveliness_lease_duration": _duration(qos.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions),
+    }
+
+
+def _import_type(msgtype: str) -> Any:
+    pkg, kind, name = msgtype.split("/")
+    module = __import__(f"{pkg}.{kind}", fromlist=[name])
+    return getattr(module, name)
+
+
+class RecorderNode(Node):
+    """Record matching topics, raw, into one bag; see the module docstring."""
+
+    def __init__(self, *, node_name: str = "recorder", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params = declare_parameters(self, RECORDER_PARAMS)
+        self.add_on_set_parameters_callback(self._on_set)
+        p = self.params
+        self.filter = TopicFilter.from_lists(p["include"], p["exclude"])
+        options = WriterOptions(
+            chunk_size_bytes=p["chunk_size_bytes"],
+            chunk_duration_s=p["chunk_duration_s"],
+            fsync_period_s=p["fsync_period_s"],
+            compression=p["compression"],
+            min_free_bytes=p["min_free_bytes"],
+        )
+        run_file = p["run_metadata_file"]
+        extra = load_run_metadata_file(run_file) if run_file else {}
+        name = p["bag_name"] or bag_name(p["scenario"])
+        self.bag_path = Path(p["output_dir"]).expanduser() / name
+        self.writer = BagWriter(self.bag_path, options)
+        self.failed: str | None = None
+        self._subs: dict[str, Any] = {}
+        self._param_clients: dict[str, tuple[Client, Client]] = {}
+        self._param_done: set[str] = set()
+        self._node_params: dict[str, dict[str, Any]] = {}
+        run: dict[str, Any] = {
+            "scenario": p["scenario"],
+            "started_utc": datetime.now(UTC).isoformat(),
+            "software": software_versions(
+                ["flexlink_record", "flexlink_sim", "flexlink_control", "flexlink_tuning",
+                 "flexlink_bringup", "flexlink_msgs", "rclpy"]
+            ),
+            "recorder": {k: v for k, v in p.items()},
+        }  # fmt: skip
+        for key, value in extra.items():
+            run[str(key)] = value
+        self.writer.add_run_metadata(run)
+        self._discover()
+        self.create_timer(p["discovery_period_s"], self._discover)
+        self.create_timer(min(0.1, p["chunk_duration_s"] / 2.0), self._tick)
+        self.get_logger().info(f"recording to {self.bag_path}")
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        return validate_parameters(RECORDER_PARAMS, params)
+
+    # -- hot path --------------------------------------------------------------------------
+    def _make_callback(self, channel_id: int) -> Callable[[bytes], None]:
+        write = self.writer.write
+        now = time.time_ns
+
+        def _on_message(data: bytes) -> None:
+            try:
+                write(channel_id, now(), data)
+            except BagError as exc:
+                self._fail(str(exc))
+
+        return _on_message
+
+    def _fail(self, reason: str) -> None:
+        if self.failed is None:
+            self.failed = reason
+            self.get_logger().error(f"recording stopped: {reason}")
+
+    def _tick(self) -> None:
+        if self.failed is not None:
+            return
+        try:
+            self.writer.tick()
+        except BagError as exc:
+            self._fail(str(exc))
+
+    # -- discovery -------------------------------------------------------------------------
+    def _discover(self) -> None:
+        if self.failed is not None or self.writer.closed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not types or not self.filter.matches(topic):
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # only subscribers so far: wait for a publisher to copy its QoS
+            msgtype = types[0]
+            if len(types) > 1:
+                self.get_logger().warning(f"{topic} has several types {types}; recording {msgtype}")
+            try:
+                msg_class = _import_type(msgtype)
+                profiles = [qos_to_dict(i.qos_profile) for i in infos]
+                channel_id = self.writer.add_topic(topic, msgtype, offered_qos_profiles=profiles)
+            except (ImportError, AttributeError, ValueError, LookupError) as exc:
+                self.get_logger().error(f"cannot record {topic} ({msgtype}): {exc}")
+                self._subs[topic] = None
+                continue
+            reliability, durability = subscription_policy(profiles)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=self.params["queue_depth"],
+                reliability=_POLICY[reliability],
+                durability=_POLICY[durability],
+            )
+            self._subs[topic] = self.create_subscription(
+                msg_class, topic, self._make_callback(channel_id), qos, raw=True
+            )
+            self.get_logger().debug(f"recording {topic} [{msgtype}] {reliability}/{durability}")
+        self._query_parameters()
+
+    def _query_parameters(self) -> None:
+        space = self.params["parameter_namespace"].rstrip("/")
+        if not self.params["parameter_namespace"]:
+            return
+        me = self.get_fully_qualified_name()
+        for name, namespace in self.get_node_names_and_namespaces():
+            fqn = (namespace.rstrip("/") + "/" + name) if namespace != "/" else "/" + name
+            if fqn == me or fqn in self._param_done:
+                continue
+            if not (fqn.startswith(space + "/") or namespace == space):
+                continue
+            clients = self._param_clients.get(fqn)
+            if clients is None:
+                clients = (
+                    self.create_client(ListParameters, f"{fqn}/list_parameters"),
+                    self.create_client(GetParameters, f"{fqn}/get_parameters"),
+                )
+                self._param_clients[fqn] = clients
+            if not (clients[0].service_is_ready() and clients[1].service_is_ready()):
+                continue
+            self._param_done.add(fqn)
+            future = clients[0].call_async(ListParameters.Request())
+            future.add_done_callback(lambda f, n=fqn: self._on_list(n, f))
+
+    def _on_list(self, fqn: str, future: Any) -> None:
+        result = future.result()
+        if result is None:
+            return
+        names = list(result.result.names)
+        request = GetParameters.Request(names=names)
+        get_future = self._param_clients[fqn][1].call_async(request)
+        get_future.add_done_callback(lambda f: self._on_get(fqn, names, f))
+
+    def _on_get(self, fqn: str, names: list[str], future: Any) -> None:
+        result = future.result()
+        if result is None or self.writer.closed:
+            return
+        values = {
+            n: parameter_value_to_python(v) for n, v in zip(names, result.values, strict=False)
+        }
+        self._node_params[fqn] = values
+        try:
+            self.writer.add_metadata(
+                "flexlink_parameters", {fqn: json.dumps(values, sort_keys=True, default=str)}
+            )
+        except BagError as exc:
+            self._fail(str(exc))
+
+    # -- shutdown --------------------------------------------------------------------------
+    def close(self) -> None:
+        """Finalize the bag (idempotent); logs the per-topic counts."""
+        if self.writer.closed:
+            return
+        if self._node_params:
+            self.writer.custom_data["flexlink_parameters"] = json.dumps(
+                self._node_params, sort_keys=True, default=str
+            )
+        counts = self.writer.topic_counts()
+        try:
+            self.writer.close()
+        except BagError as exc:
+            self._fail(str(exc))
+        self.get_logger().info(
+            f"bag {self.bag_path} closed: {sum(counts.values())} messages on {len(counts)} topics"
+        )
+
+    def destroy_node(self) -> None:
+        """Finalize the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the recorder until Ctrl-C / SIGTERM; the bag is finalized on the way out."""
+    rclpy.init(
+        args=list(args) if args is not None else None,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    stop = threading.Event()
+
+    def _request_stop(signum: int, _frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    node: RecorderNode | None = None
+    executor: Any = None
+    code = 0
+    try:
+        node = RecorderNode()
+        if node.params["executor"] == "events":
+            from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok() and node.failed is None:
+            executor.spin_once(timeout_sec=0.05)
+        if node.failed is not None:
+            code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (BagError, ValueError, OSError) as exc:  # start-up: bad parameter, unwritable path
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            if executor is not None:
+                executor.remove_node(node)
+            node.destroy_node()
+            if node.failed is not None:
+                code = 1
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.5)
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
