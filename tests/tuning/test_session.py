@@ -117,7 +117,7 @@ def test_interrupted_in_process_run_resumes_to_the_same_end(tmp_path: Path) -> N
         "bfo", sphere, tmp_path / "full", backend="batch", settings=settings, seed=9, plots=False
     )
 
-    class Boom(Exception):
+    class SimulatedKillError(Exception):
         pass
 
     n = {"calls": 0}
@@ -125,10 +125,10 @@ def test_interrupted_in_process_run_resumes_to_the_same_end(tmp_path: Path) -> N
     def dying(x: np.ndarray) -> np.ndarray:
         n["calls"] += 1
         if n["calls"] == 20:
-            raise Boom
+            raise SimulatedKillError
         return sphere(x)
 
-    with pytest.raises(Boom):
+    with pytest.raises(SimulatedKillError):
         tune("bfo", dying, tmp_path / "cut", backend="batch", settings=settings, seed=9)
     state = json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["state"]
     assert 0 < len(state["history"]) < full["generations"]

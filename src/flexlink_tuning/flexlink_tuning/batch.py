@@ -70,7 +70,7 @@ class BatchBackend:
             dt_s=ep.dt_s,
             batch=n,
         )
-        amp = Amplifier(params.amplifier, batch=n)
+        amp = Amplifier(params.amplifier, mode="current", batch=n, dt_s=ep.dt_s)
         with np.errstate(all="ignore"):
             return simulate_episode(plant, ctrl, amp, ep.setpoint_rad, ep.duration_s)
 

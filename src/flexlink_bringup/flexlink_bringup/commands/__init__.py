@@ -5,4 +5,5 @@ listing its module name here.
 """
 
 COMMANDS: list[str] = [
+    "tune",
 ]

@@ -1,0 +1,170 @@
+"""Tune the tip-feedback gains by GA or BFO (thesis 4.2) on the batch simulator or the node graph.
+
+Seeded and deterministic; checkpoints every generation into --out and resumes from it when re-run
+with the same --out. Writes best_gains.yaml (controller parameter file), history.csv/json,
+fitness.png and gains.png. See docs/tuning.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from flexlink_tuning.batch import BatchBackend
+from flexlink_tuning.executors import PoolEvaluator, make_executor
+from flexlink_tuning.outputs import jsonable
+from flexlink_tuning.session import tune
+from flexlink_tuning.settings import load_tuning_settings
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``flexlink tune`` flags."""
+    parser.add_argument("--method", choices=["ga", "bfo"], required=True, help="optimizer")
+    parser.add_argument(
+        "--backend",
+        choices=["batch", "graph"],
+        default="batch",
+        help="batch: in-process numpy simulator; graph: the running ROS graph",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--budget", type=int, default=None, help="maximum episodes (default: the method's full run)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output directory; re-running with the same one resumes",
+    )
+    parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    parser.add_argument(
+        "--settings", default="tuning", help="tuning settings YAML (default: config/tuning.yaml)"
+    )
+    parser.add_argument(
+        "--executor",
+        choices=["inline", "process", "dask"],
+        default=None,
+        help="where evaluations run (default inline; dask with --scheduler)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="process-pool workers, or chunks per population on dask",
+    )
+    parser.add_argument(
+        "--scheduler", default=None, help="dask.distributed scheduler address, e.g. tcp://host:8786"
+    )
+    parser.add_argument(
+        "--mode",
+        choices=["lockstep", "realtime"],
+        default="lockstep",
+        help="graph backend: how the plant runs its episodes",
+    )
+    parser.add_argument("--namespace", default="/flexlink", help="graph backend: node namespace")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=30.0,
+        help="graph backend: seconds to wait for a service or an episode",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``flexlink tune``; returns the exit code."""
+    settings = load_tuning_settings(args.settings)
+    kind = args.executor or ("dask" if args.scheduler else "inline")
+    backend: Any
+    close_backend = None
+    if args.backend == "batch":
+        backend = BatchBackend(settings.episode, settings.fitness)
+    else:
+        if kind != "inline":
+            raise ValueError(
+                "the graph backend runs inline against one graph; "
+                "for several graphs run one tuner per ROS_DOMAIN_ID"
+            )
+        from flexlink_tuning.graph import GraphBackend  # noqa: PLC0415 (imports rclpy)
+
+        backend = GraphBackend(
+            settings.episode,
+            settings.fitness,
+            namespace=args.namespace,
+            mode=args.mode,
+            timeout_s=args.timeout,
+        )
+        close_backend = backend.close
+    executor, chunks, close = make_executor(kind, workers=args.workers, scheduler=args.scheduler)
+    evaluate = PoolEvaluator(backend, executor, chunks)
+    max_it = (
+        settings.ga.max_generations
+        if args.method == "ga"
+        else settings.bfo.n_chemotactic * settings.bfo.n_reproduction * settings.bfo.n_elimination
+    )
+    show = not args.no_progress and sys.stderr.isatty()
+    try:
+        if show:
+            with Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("best F {task.fields[best]:.4g} m^2 s"),
+                TextColumn("{task.fields[evals]} episodes"),
+                transient=False,
+            ) as bar:
+                task = bar.add_task(
+                    f"{args.method} {args.backend}", total=max_it, best=float("nan"), evals=0
+                )
+
+                def progress(rec: dict[str, Any]) -> None:
+                    bar.update(
+                        task,
+                        completed=rec["iteration"] + 1,
+                        best=rec["best_fitness"],
+                        evals=rec["evaluations"],
+                    )
+
+                summary = tune(
+                    args.method,
+                    evaluate,
+                    args.out,
+                    backend=args.backend,
+                    settings=settings,
+                    seed=args.seed,
+                    budget=args.budget,
+                    callback=progress,
+                    plots=not args.no_plots,
+                )
+        else:
+            summary = tune(
+                args.method,
+                evaluate,
+                args.out,
+                backend=args.backend,
+                settings=settings,
+                seed=args.seed,
+                budget=args.budget,
+                plots=not args.no_plots,
+            )
+    finally:
+        close()
+        if close_backend is not None:
+            close_backend()
+    if args.json:
+        print(json.dumps(jsonable(summary)))
+    else:
+        g = summary["best_gains"]
+        print(
+            f"{args.method} on {args.backend}: kp={g['kp']:.4f} kd={g['kd']:.4f} "
+            f"kf={g['kf']:.4f}  F={summary['best_fitness']:.6g} m^2 s  "
+            f"{summary['evaluations']} episodes, {summary['generations']} iterations, "
+            f"{summary['wall_time_s']:.2f} s ({summary['stop_reason']})"
+        )
+        print(f"gains: {summary['out']['gains']}")
+    return 0
