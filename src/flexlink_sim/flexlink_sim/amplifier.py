@@ -1,0 +1,183 @@
+"""Amplifier between the controller's command voltage and the motor (Table 3.4), batch-first.
+
+Current mode (the Quanser linear current amplifier): ``i_ref = 0.5 A/V * u``, clipped to the
+5 A peak; an I^2t thermal fold-back limits it to the 3 A continuous rating while the filtered
+square current ``s`` (first order, time constant ``thermal_time_constant_s``, assumed 1 s,
+discretized exactly: ``s <- e^{-dt/tau} s + (1 - e^{-dt/tau}) i^2``) exceeds ``3^2 A^2``.
+The voltage compliance (28 V) depends on the motor state and is applied by
+:meth:`flexlink_sim.plant.Plant.step`.
+
+Voltage mode (assumed voltage-amplifier option): ``v = voltage_gain_v_v * u`` clipped to
+``+-max_voltage_v``.
+
+A disabled channel outputs 0. A NaN/inf command outputs 0 for that tick and is counted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexlink_sim.params import AmplifierParams
+
+__all__ = ["Amplifier", "AmplifierError", "AmplifierOutput", "Watchdog"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+class AmplifierError(ValueError):
+    """Bad amplifier construction or input shape."""
+
+
+@dataclass(frozen=True)
+class AmplifierOutput:
+    """One tick of amplifier output; every field has shape (B,).
+
+    Attributes
+    ----------
+    current_a : ndarray
+        Armature current reference [A] (current mode; 0 in voltage mode or when disabled).
+    voltage_v : ndarray
+        Armature voltage [V] (voltage mode; 0 in current mode or when disabled).
+    drive : ndarray
+        The value to hand to :meth:`Plant.step` (``current_a`` or ``voltage_v``).
+    saturated : ndarray of bool
+        The command was clipped at a current or voltage limit.
+    bad_command : ndarray of bool
+        The command was NaN or infinite (output forced to 0).
+    folded_back : ndarray of bool
+        Current mode: the I^2t fold-back limited the current to the continuous rating.
+    """
+
+    current_a: FloatArray
+    voltage_v: FloatArray
+    drive: FloatArray
+    saturated: BoolArray
+    bad_command: BoolArray
+    folded_back: BoolArray
+
+
+class Amplifier:
+    """Pure, batch-first amplifier model.
+
+    Parameters
+    ----------
+    params : AmplifierParams
+    mode : {"current", "voltage"}
+        Must match the plant's drive (``ModelConfig.drive``).
+    batch : int
+        Number of channels ``B``.
+    dt_s : float
+        Tick period [s] (for the thermal model).
+
+    Attributes
+    ----------
+    bad_command_count : ndarray of int64, shape (B,)
+        NaN/inf commands seen since :meth:`reset`.
+    thermal_a2 : ndarray, shape (B,)
+        Filtered square current of the I^2t model [A^2].
+    """
+
+    def __init__(
+        self,
+        params: AmplifierParams,
+        mode: Literal["current", "voltage"] = "current",
+        batch: int = 1,
+        dt_s: float = 1e-3,
+    ) -> None:
+        if mode not in ("current", "voltage"):
+            raise AmplifierError(f"mode must be 'current' or 'voltage', got {mode!r}")
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise AmplifierError(f"batch must be an integer >= 1, got {batch!r}")
+        if not isinstance(dt_s, int | float) or not math.isfinite(dt_s) or dt_s <= 0:
+            raise AmplifierError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+        self.params = params
+        self.mode = mode
+        self.batch = int(batch)
+        self.dt_s = float(dt_s)
+        self._decay = math.exp(-self.dt_s / params.thermal_time_constant_s)
+        self._cont2 = params.max_continuous_current_a**2
+        self.bad_command_count = np.zeros(self.batch, dtype=np.int64)
+        self.thermal_a2 = np.zeros(self.batch)
+
+    def reset(self) -> None:
+        """Zero the thermal state and the bad-command counters."""
+        self.bad_command_count[:] = 0
+        self.thermal_a2[:] = 0.0
+
+    def apply(
+        self, command_v: FloatArray | float, enabled: BoolArray | bool = True
+    ) -> AmplifierOutput:
+        """Turn command voltages into the drive for one tick.
+
+        Parameters
+        ----------
+        command_v : ndarray, shape (B,) or float
+            Controller output u [V].
+        enabled : ndarray of bool, shape (B,), or bool
+            Channel enable; a disabled channel outputs 0.
+
+        Returns
+        -------
+        AmplifierOutput
+        """
+        u = np.asarray(command_v, dtype=float)
+        if u.shape != (self.batch,):
+            if u.size == 1:
+                u = np.full(self.batch, float(u.reshape(-1)[0]))
+            else:
+                raise AmplifierError(f"command_v must have shape ({self.batch},), got {u.shape}")
+        en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.batch,))
+        bad = ~np.isfinite(u)
+        self.bad_command_count += bad
+        u = np.where(bad | ~en, 0.0, u)
+        p = self.params
+        zeros = np.zeros(self.batch)
+        if self.mode == "current":
+            folded = self.thermal_a2 > self._cont2
+            limit = np.where(folded, p.max_continuous_current_a, p.peak_current_a)
+            raw = p.current_gain_a_v * u
+            out = np.clip(raw, -limit, limit)
+            saturated = out != raw
+            self.thermal_a2 = self._decay * self.thermal_a2 + (1.0 - self._decay) * out**2
+            return AmplifierOutput(out, zeros, out, saturated, bad, folded & (np.abs(raw) > limit))
+        raw = p.voltage_gain_v_v * u
+        out = np.clip(raw, -p.max_voltage_v, p.max_voltage_v)
+        return AmplifierOutput(zeros, out, out, out != raw, bad, np.zeros(self.batch, dtype=bool))
+
+
+class Watchdog:
+    """Expires when not fed within ``timeout_s`` (also expired before the first feed).
+
+    Parameters
+    ----------
+    timeout_s : float
+        Allowed time between feeds [s], > 0.
+    """
+
+    def __init__(self, timeout_s: float) -> None:
+        if not isinstance(timeout_s, int | float) or not math.isfinite(timeout_s) or timeout_s <= 0:
+            raise AmplifierError(f"timeout_s must be a finite number > 0, got {timeout_s!r}")
+        self.timeout_s = float(timeout_s)
+        self._last: float | None = None
+
+    def feed(self, t_s: float) -> None:
+        """Record a sign of life at time ``t_s`` [s]."""
+        if not math.isfinite(t_s):
+            raise AmplifierError(f"watchdog feed time must be finite, got {t_s!r}")
+        self._last = float(t_s)
+
+    def expired(self, t_s: float) -> bool:
+        """Return True when never fed or when ``t_s - last_feed > timeout_s``."""
+        if not math.isfinite(t_s):
+            raise AmplifierError(f"watchdog time must be finite, got {t_s!r}")
+        return self._last is None or (t_s - self._last) > self.timeout_s
+
+    def reset(self) -> None:
+        """Forget the last feed (expired until fed again)."""
+        self._last = None

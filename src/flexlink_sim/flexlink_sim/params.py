@@ -1,0 +1,415 @@
+"""Validated physical presets of the flexible-link arm (thesis tables 3.1-3.4).
+
+A preset is a YAML file in ``config/`` (``link1.yaml``, ``link2.yaml``) holding every physical
+value the models use, each with its unit in the key name and its thesis source in a comment.
+:func:`load_preset` reads and validates one into a frozen :class:`PlantParams`; every field is
+required, must have the right type and must be finite and in range, and an error names the field
+and the file.
+
+Units are SI throughout (REP 103): m, kg, s, rad, V, A, N m.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = [
+    "AmplifierParams",
+    "DampingParams",
+    "EncoderParams",
+    "HubParams",
+    "LimitParams",
+    "LinkParams",
+    "MotorParams",
+    "PayloadParams",
+    "PlantParams",
+    "PresetError",
+    "StrainGaugeParams",
+    "load_preset",
+    "preset_path",
+]
+
+
+class PresetError(ValueError):
+    """A preset file is missing, unreadable or holds an invalid value (names field and file)."""
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """The spring-steel link (Table 3.1, Table 3.3), a uniform Euler-Bernoulli beam."""
+
+    length_m: float
+    width_m: float
+    thickness_m: float
+    density_kg_m3: float
+    youngs_modulus_pa: float
+
+    @property
+    def area_moment_m4(self) -> float:
+        """Second moment of area I = w T^3 / 12 [m^4]."""
+        return self.width_m * self.thickness_m**3 / 12.0
+
+    @property
+    def EI(self) -> float:  # noqa: N802 (the thesis symbol)
+        """Flexural rigidity E I [N m^2]."""
+        return self.youngs_modulus_pa * self.area_moment_m4
+
+    @property
+    def rho_A(self) -> float:  # noqa: N802 (the thesis symbol)
+        """Mass per unit length rho A = density * w * T [kg/m] (the thesis' rho, eq. 3.20)."""
+        return self.density_kg_m3 * self.width_m * self.thickness_m
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """DC motor and harmonic drive (Table 3.2, Table 3.3; eq. 3.1-3.6)."""
+
+    armature_resistance_ohm: float
+    armature_inductance_h: float
+    torque_constant_nm_a: float
+    back_emf_constant_v_s_rad: float
+    gear_ratio: float
+    rotor_inertia_kg_m2: float
+    max_continuous_current_a: float
+    mechanical_time_constant_s: float
+
+
+@dataclass(frozen=True)
+class HubParams:
+    """Hub: drive mounting bracket inertia and friction (Table 3.3)."""
+
+    bracket_inertia_kg_m2: float
+    viscous_friction_nm_s_rad: float
+    torsional_stiffness_nm_rad: float
+
+
+@dataclass(frozen=True)
+class PayloadParams:
+    """Tip payload: the source value of Table 3.3 and the derived tip mass and inertia."""
+
+    compound_inertia_kg_m2: float
+    tip_mass_kg: float
+    tip_inertia_kg_m2: float
+
+
+@dataclass(frozen=True)
+class DampingParams:
+    """Structural damping (assumed; the thesis gives none)."""
+
+    modal_zeta: float
+    rayleigh_alpha_1_s: float
+    rayleigh_beta_s: float
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    """Quadrature encoder at the hub (section 3.3.2)."""
+
+    lines_per_rev: int
+    counts_per_rev: int
+    quantization: str
+
+    @property
+    def resolution_rad(self) -> float:
+        """Angle of one count, 2 pi / counts_per_rev [rad]."""
+        return 2.0 * math.pi / self.counts_per_rev
+
+
+@dataclass(frozen=True)
+class StrainGaugeParams:
+    """Strain gauge bridge at the link base, its amplifier and the ADC (section 3.3.2)."""
+
+    position_m: float
+    amplifier_gain: float
+    excitation_v: float
+    gauge_factor: float
+    active_arms: int
+    adc_bits: int
+    adc_range_v: float
+    noise_std_v: float
+
+    @property
+    def volts_per_strain(self) -> float:
+        """Amplified bridge output per unit surface strain, G V_exc GF n_arms / 4 [V]."""
+        return self.amplifier_gain * self.excitation_v * self.gauge_factor * self.active_arms / 4.0
+
+    @property
+    def adc_lsb_v(self) -> float:
+        """ADC step 2 * range / 2**bits [V]."""
+        return 2.0 * self.adc_range_v / 2**self.adc_bits
+
+
+@dataclass(frozen=True)
+class AmplifierParams:
+    """Quanser linear current amplifier (Table 3.4) and the assumed voltage-amplifier option."""
+
+    current_gain_a_v: float
+    max_continuous_current_a: float
+    peak_current_a: float
+    max_voltage_v: float
+    peak_power_w: float
+    bandwidth_hz: float
+    current_loop_integral: bool
+    thermal_time_constant_s: float
+    voltage_gain_v_v: float
+
+
+@dataclass(frozen=True)
+class LimitParams:
+    """Limit switches / hard stops of the hub (assumed angles)."""
+
+    low_rad: float
+    high_rad: float
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """All physical parameters of one arm, as loaded from a preset.
+
+    Attributes
+    ----------
+    name : str
+        Preset name (``link1``, ``link2`` or the file stem).
+    source : str
+        Path of the YAML file the values came from.
+    link, motor, hub, payload, damping, encoder, strain_gauge, amplifier, limits
+        The sections of the preset, each a frozen dataclass with SI field names.
+    """
+
+    name: str
+    source: str
+    link: LinkParams
+    motor: MotorParams
+    hub: HubParams
+    payload: PayloadParams
+    damping: DampingParams
+    encoder: EncoderParams
+    strain_gauge: StrainGaugeParams
+    amplifier: AmplifierParams
+    limits: LimitParams
+
+    @property
+    def hub_inertia_kg_m2(self) -> float:
+        """Hub inertia J_h = J_bracket + N_r^2 J_m referred to the load side [kg m^2] (eq. 3.5)."""
+        return self.hub.bracket_inertia_kg_m2 + self.motor.gear_ratio**2 * (
+            self.motor.rotor_inertia_kg_m2
+        )
+
+
+# Value rules: numbers are >= 0 unless listed here.
+_POSITIVE = {
+    "link": {"length_m", "width_m", "thickness_m", "density_kg_m3", "youngs_modulus_pa"},
+    "motor": {
+        "armature_resistance_ohm",
+        "armature_inductance_h",
+        "torque_constant_nm_a",
+        "back_emf_constant_v_s_rad",
+        "gear_ratio",
+        "max_continuous_current_a",
+        "mechanical_time_constant_s",
+    },
+    "encoder": {"lines_per_rev", "counts_per_rev"},
+    "strain_gauge": {
+        "amplifier_gain",
+        "excitation_v",
+        "gauge_factor",
+        "active_arms",
+        "adc_bits",
+        "adc_range_v",
+    },
+    "amplifier": {
+        "current_gain_a_v",
+        "max_continuous_current_a",
+        "peak_current_a",
+        "max_voltage_v",
+        "peak_power_w",
+        "bandwidth_hz",
+        "thermal_time_constant_s",
+        "voltage_gain_v_v",
+    },
+}
+_SIGNED = {"limits": {"low_rad", "high_rad"}}
+_CHOICES = {("encoder", "quantization"): ("floor", "round")}
+
+_SECTIONS: dict[str, type] = {
+    "link": LinkParams,
+    "motor": MotorParams,
+    "hub": HubParams,
+    "payload": PayloadParams,
+    "damping": DampingParams,
+    "encoder": EncoderParams,
+    "strain_gauge": StrainGaugeParams,
+    "amplifier": AmplifierParams,
+    "limits": LimitParams,
+}
+
+
+def _config_dirs() -> list[Path]:
+    dirs: list[Path] = []
+    env = os.environ.get("FLEXLINK_CONFIG_DIR")
+    if env:
+        dirs.append(Path(env))
+    for parent in Path(__file__).resolve().parents:
+        if (parent / "config").is_dir():
+            dirs.append(parent / "config")
+    try:
+        from ament_index_python.packages import (  # noqa: PLC0415 (optional dependency)
+            get_package_share_directory,
+        )
+
+        dirs.append(Path(get_package_share_directory("flexlink_bringup")) / "config")
+    except Exception:  # ament index absent or flexlink_bringup not installed
+        pass
+    return dirs
+
+
+def preset_path(name_or_path: str | os.PathLike[str]) -> Path:
+    """Resolve a preset name or path to the YAML file.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A file path (anything with a ``.yaml``/``.yml`` suffix or a path separator) or a preset
+        name such as ``"link2"``, looked up as ``<dir>/<name>.yaml`` in ``$FLEXLINK_CONFIG_DIR``,
+        then in the nearest ``config/`` directory above this file, then in the ament share
+        directory of ``flexlink_bringup``.
+
+    Returns
+    -------
+    Path
+        The existing preset file.
+
+    Raises
+    ------
+    PresetError
+        When the file does not exist.
+    """
+    text = os.fspath(name_or_path)
+    if text.endswith((".yaml", ".yml")) or os.sep in text or "/" in text:
+        path = Path(text)
+        if not path.is_file():
+            raise PresetError(f"preset file {path} does not exist")
+        return path
+    tried = []
+    for directory in _config_dirs():
+        candidate = directory / f"{text}.yaml"
+        tried.append(str(candidate))
+        if candidate.is_file():
+            return candidate
+    raise PresetError(f"preset {text!r} not found; looked in: {', '.join(tried) or 'nowhere'}")
+
+
+def _check_value(section: str, f: Any, raw: Any, where: str) -> Any:
+    choices = _CHOICES.get((section, f.name))
+    if choices is not None:
+        if not isinstance(raw, str) or raw not in choices:
+            raise PresetError(f"{where} must be one of {choices}, got {raw!r}")
+        return raw
+    if f.type in ("bool", bool):
+        if not isinstance(raw, bool):
+            raise PresetError(f"{where} must be true or false, got {raw!r}")
+        return raw
+    want_int = f.type in ("int", int)
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        raise PresetError(f"{where} must be a number, got {raw!r} ({type(raw).__name__})")
+    if want_int and (not isinstance(raw, int) and not float(raw).is_integer()):
+        raise PresetError(f"{where} must be an integer, got {raw!r}")
+    value = float(raw)
+    if not math.isfinite(value):
+        raise PresetError(f"{where} must be finite, got {raw!r}")
+    if f.name in _POSITIVE.get(section, set()):
+        if not value > 0.0:
+            raise PresetError(f"{where} must be > 0, got {raw!r}")
+    elif f.name not in _SIGNED.get(section, set()) and value < 0.0:
+        raise PresetError(f"{where} must be >= 0, got {raw!r}")
+    return int(value) if want_int else value
+
+
+def _build_section(cls: type, data: Any, section: str, source: Path) -> Any:
+    if not isinstance(data, dict):
+        raise PresetError(f"{source}: section '{section}' is missing or not a mapping")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise PresetError(f"{source}: unknown field(s) {unknown} in section '{section}'")
+    values = {}
+    for f in fields(cls):
+        where = f"{source}: field '{section}.{f.name}'"
+        if f.name not in data:
+            raise PresetError(f"{where} is missing")
+        values[f.name] = _check_value(section, f, data[f.name], where)
+    return cls(**values)
+
+
+def load_preset(name_or_path: str | os.PathLike[str]) -> PlantParams:
+    """Load and validate a preset.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        Preset name (``"link1"``, ``"link2"``) or path of a YAML file, see :func:`preset_path`.
+
+    Returns
+    -------
+    PlantParams
+        The validated parameters.
+
+    Raises
+    ------
+    PresetError
+        Missing file or section, missing/unknown field, wrong type, NaN/inf, out of range, or a
+        derived value (``payload.tip_mass_kg``) inconsistent with its source. The message names
+        the field and the file.
+    """
+    path = preset_path(name_or_path)
+    try:
+        with path.open(encoding="utf-8") as stream:
+            doc = yaml.safe_load(stream)
+    except (OSError, yaml.YAMLError) as exc:
+        raise PresetError(f"{path}: cannot read preset: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise PresetError(f"{path}: preset must be a YAML mapping")
+    name = doc.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise PresetError(f"{path}: field 'name' must be a non-empty string, got {name!r}")
+    extra = sorted(set(doc) - set(_SECTIONS) - {"name", "description"})
+    if extra:
+        raise PresetError(f"{path}: unknown section(s) {extra}")
+    sections = {key: _build_section(cls, doc.get(key), key, path) for key, cls in _SECTIONS.items()}
+    params = PlantParams(name=name, source=str(path), **sections)
+    _check_consistency(params, path)
+    return params
+
+
+def _check_consistency(p: PlantParams, path: Path) -> None:
+    lim = p.limits
+    if not lim.low_rad < lim.high_rad:
+        raise PresetError(
+            f"{path}: field 'limits.low_rad' ({lim.low_rad}) must be < 'limits.high_rad' "
+            f"({lim.high_rad})"
+        )
+    L = p.link.length_m
+    if p.strain_gauge.position_m >= L:
+        raise PresetError(
+            f"{path}: field 'strain_gauge.position_m' ({p.strain_gauge.position_m}) must be < "
+            f"link.length_m ({L})"
+        )
+    if p.amplifier.max_continuous_current_a > p.amplifier.peak_current_a:
+        raise PresetError(
+            f"{path}: field 'amplifier.max_continuous_current_a' exceeds 'amplifier.peak_current_a'"
+        )
+    # The derived equivalent tip mass must follow from its documented source (docs/model.md).
+    pay = p.payload
+    if pay.compound_inertia_kg_m2 > 0.0:
+        derived = (pay.compound_inertia_kg_m2 - p.link.rho_A * L**3 / 3.0) / L**2
+        if abs(pay.tip_mass_kg - derived) > 1e-3 * max(abs(derived), 1e-9):
+            raise PresetError(
+                f"{path}: field 'payload.tip_mass_kg' = {pay.tip_mass_kg} does not follow from "
+                f"payload.compound_inertia_kg_m2: (J_ee - rho_A L^3/3)/L^2 = {derived:.6g} kg"
+            )

@@ -1,0 +1,333 @@
+"""The simulated arm: batch of plants stepped together with the exact ZOH model.
+
+``Plant.step`` advances every plant of the batch by one sample period with the drive held
+constant (zero-order hold), then applies the nonlinear parts a real arm has:
+
+* current drive: voltage compliance of the amplifier, evaluated once per tick: the current
+  reference is clipped so that ``R_a i_ref + K_b N_r theta_dot`` (theta_dot at the start of the
+  tick) stays within ``+-amplifier.max_voltage_v``;
+* hard stops / limit switches at ``limits.low_rad`` / ``limits.high_rad``: a hub that reaches a
+  stop is held there, inelastically: the hub-rate component is removed with the impulse
+  projection ``dq_dot = -M^-1 a (a^T q_dot) / (a^T M^-1 a)`` (``a = d theta / d q``) and the
+  position is projected back onto the stop the same way; the flexible part keeps vibrating.
+
+Sensors (:meth:`Plant.sense`) have the real resolution, see :mod:`flexlink_sim.sensors`;
+:meth:`Plant.truth` returns what only a simulation knows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexlink_sim import sensors
+from flexlink_sim.model import (
+    ContinuousModel,
+    DiscreteModel,
+    ModelConfig,
+    build_continuous_model,
+    discretize,
+)
+from flexlink_sim.params import PlantParams
+
+__all__ = ["GroundTruth", "Plant", "PlantError", "SensorReadings"]
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+_STOP_TOL_RAD = 1e-12
+
+
+class PlantError(ValueError):
+    """Bad plant input: wrong shape, NaN/inf drive or state, initial angle beyond a stop."""
+
+
+@dataclass(frozen=True)
+class SensorReadings:
+    """What the arm's sensors report at one sample; every field has shape (B,).
+
+    Attributes
+    ----------
+    encoder_counts : ndarray of int64
+        Quadrature counts [counts].
+    encoder_angle_rad : ndarray
+        ``counts * 2 pi / counts_per_rev`` [rad].
+    bridge_voltage_v : ndarray
+        Amplified strain-gauge bridge output as sampled by the ADC [V].
+    tip_deflection_m : ndarray
+        Calibrated tip deflection of eq. 3.41 from the sampled voltage [m].
+    """
+
+    encoder_counts: NDArray[np.int64]
+    encoder_angle_rad: FloatArray
+    bridge_voltage_v: FloatArray
+    tip_deflection_m: FloatArray
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The simulated state in physical terms; fields (B,) unless stated.
+
+    Attributes
+    ----------
+    hub_angle_rad, hub_rate_rad_s : ndarray
+        theta [rad], theta_dot [rad/s].
+    coordinates, coordinate_rates : ndarray, shape (B, ndof)
+        Generalized coordinates (modal for AMM, nodal for FEM) and their rates.
+    tip_deflection_m : ndarray
+        y(L, t) relative to the hub's rigid line [m].
+    tip_position_m : ndarray
+        p(L, t) = L theta + y(L, t) [m].
+    armature_current_a : ndarray
+        i_a [A] (0 for the torque drive).
+    hub_torque_nm : ndarray
+        Motor torque at the hub N_r K_t i_a [N m]; for the torque drive the ``drive`` passed to
+        :meth:`Plant.truth` (NaN when none was given).
+    limit_low, limit_high : ndarray of bool
+        Hub at (or beyond) a limit switch.
+    """
+
+    hub_angle_rad: FloatArray
+    hub_rate_rad_s: FloatArray
+    coordinates: FloatArray
+    coordinate_rates: FloatArray
+    tip_deflection_m: FloatArray
+    tip_position_m: FloatArray
+    armature_current_a: FloatArray
+    hub_torque_nm: FloatArray
+    limit_low: BoolArray
+    limit_high: BoolArray
+
+
+class Plant:
+    """A batch of ``B`` identical arms stepped at ``dt_s`` (exact ZOH).
+
+    Parameters
+    ----------
+    params : PlantParams
+        Validated preset (:func:`flexlink_sim.params.load_preset`).
+    config : ModelConfig
+        Beam model, counts, boundary, payload and drive.
+    dt_s : float
+        Sample period [s] (1 kHz: 1e-3).
+    batch : int
+        Number of plants ``B``.
+    noise_seed : int or None
+        ``None``: noise-free sensors. An int seeds ``numpy.random.default_rng`` for the
+        strain-gauge noise (``strain_gauge.noise_std_v``), drawn once per :meth:`sense` call as
+        ``B`` standard normals, so seeded runs are reproducible sample for sample.
+
+    Attributes
+    ----------
+    n_states : int
+    state_names : tuple of str
+    dt_s : float
+    batch : int
+    model : ContinuousModel
+    discrete : DiscreteModel
+    compliance_limited : ndarray of bool, shape (B,)
+        Current drive: the last :meth:`step` clipped the reference at the voltage compliance.
+    """
+
+    def __init__(
+        self,
+        params: PlantParams,
+        config: ModelConfig = ModelConfig(),  # noqa: B008 (frozen dataclass, immutable)
+        dt_s: float = 1e-3,
+        batch: int = 1,
+        noise_seed: int | None = None,
+    ) -> None:
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise PlantError(f"batch must be an integer >= 1, got {batch!r}")
+        self.params = params
+        self.config = config
+        self.model: ContinuousModel = build_continuous_model(params, config)
+        self.discrete: DiscreteModel = discretize(self.model, dt_s)
+        self.dt_s = self.discrete.dt_s
+        self.batch = int(batch)
+        self.n_states = self.model.n_states
+        self.state_names = self.model.state_names
+        self.ndof = self.model.ndof
+        self.length_m = params.link.length_m
+        self._shape = (self.batch, self.n_states)
+        self._PhiT = np.ascontiguousarray(self.discrete.Phi.T)
+        self._Gamma = self.discrete.Gamma.copy()
+        m = self.model
+        self._theta_row = m.hub_angle_row
+        self._rate_row = m.hub_rate_row
+        self._low = params.limits.low_rad
+        self._high = params.limits.high_rad
+        # hard-stop projections in state space
+        beam = m.beam
+        minv_a = np.linalg.solve(beam.M, beam.hub_angle_map)
+        denom = float(beam.hub_angle_map @ minv_a)
+        nd = self.ndof
+        self._pos_proj = np.zeros(self.n_states)
+        self._pos_proj[:nd] = minv_a / denom
+        self._vel_proj = np.zeros(self.n_states)
+        self._vel_proj[nd : 2 * nd] = minv_a / denom
+        # sensors
+        sg = params.strain_gauge
+        self._volt_row = m.curvature_row * (0.5 * params.link.thickness_m * sg.volts_per_strain)
+        self._noise_std = sg.noise_std_v
+        self._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
+        self._gauge_to_tip = params.link.length_m - sg.position_m
+        # compliance
+        self._current = config.drive == "current"
+        mot = params.motor
+        self._ra = mot.armature_resistance_ohm
+        self._kbn = m.back_emf_v_s
+        self._vmax = params.amplifier.max_voltage_v
+        self.compliance_limited = np.zeros(self.batch, dtype=bool)
+
+    # -----------------------------------------------------------------------------------------
+    def initial_state(self, hub_angle_rad: float | FloatArray = 0.0) -> FloatArray:
+        """States at rest and undeflected at the given hub angle(s).
+
+        Parameters
+        ----------
+        hub_angle_rad : float or ndarray, shape (B,)
+            Initial hub angle [rad], within the limits.
+
+        Returns
+        -------
+        ndarray, shape (B, n_states)
+        """
+        angle = np.broadcast_to(np.asarray(hub_angle_rad, dtype=float), (self.batch,))
+        if not np.all(np.isfinite(angle)):
+            raise PlantError(f"initial hub_angle_rad must be finite, got {hub_angle_rad!r}")
+        if np.any(angle < self._low) or np.any(angle > self._high):
+            raise PlantError(
+                f"initial hub_angle_rad {hub_angle_rad!r} is beyond the limits "
+                f"[{self._low}, {self._high}] rad"
+            )
+        x = np.zeros(self._shape)
+        x[:, : self.ndof] = angle[:, None] * self.model.beam.rigid_shape[None, :]
+        return x
+
+    def step(self, x: FloatArray, drive: FloatArray | float) -> FloatArray:
+        """Advance one sample period with the drive held constant.
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, n_states)
+            States at t_k.
+        drive : ndarray, shape (B,) or float
+            Input over [t_k, t_k+1) in the units of ``config.drive``: hub torque [N m],
+            armature voltage [V] or current reference [A].
+
+        Returns
+        -------
+        ndarray, shape (B, n_states)
+            States at t_k+1 (a new array).
+        """
+        if not isinstance(x, np.ndarray) or x.shape != self._shape:
+            raise PlantError(
+                f"x must be an ndarray of shape {self._shape}, got "
+                f"{getattr(x, 'shape', type(x).__name__)}"
+            )
+        d = np.asarray(drive, dtype=float)
+        if d.shape != (self.batch,):
+            if d.size == 1:
+                d = np.full(self.batch, float(d.reshape(-1)[0]))
+            else:
+                raise PlantError(f"drive must have shape ({self.batch},), got {d.shape}")
+        if not np.isfinite(d).all():
+            raise PlantError(f"drive must be finite, got {d}")
+        if self._current:
+            emf = self._kbn * (x @ self._rate_row)
+            hi = (self._vmax - emf) / self._ra
+            lo = (-self._vmax - emf) / self._ra
+            clipped = np.minimum(np.maximum(d, lo), hi)
+            np.not_equal(clipped, d, out=self.compliance_limited)
+            d = clipped
+        x_next = x @ self._PhiT
+        x_next += d[:, None] * self._Gamma
+        theta = x_next @ self._theta_row
+        over = theta > self._high
+        under = theta < self._low
+        if over.any() or under.any():
+            self._stop(x_next, theta, over, self._high, 1.0)
+            self._stop(x_next, theta, under, self._low, -1.0)
+        return x_next
+
+    def _stop(
+        self, x: FloatArray, theta: FloatArray, hit: BoolArray, limit: float, outward: float
+    ) -> None:
+        if not hit.any():
+            return
+        rows = np.nonzero(hit)[0]
+        x[rows] -= np.outer(theta[rows] - limit, self._pos_proj)
+        rate = x[rows] @ self._rate_row
+        moving_out = outward * rate > 0.0
+        x[rows] -= np.outer(np.where(moving_out, rate, 0.0), self._vel_proj)
+
+    # -----------------------------------------------------------------------------------------
+    def sense(self, x: FloatArray) -> SensorReadings:
+        """Sample the sensors at state ``x``; draws the noise of this tick when seeded.
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, n_states)
+            States at the sample time.
+
+        Returns
+        -------
+        SensorReadings
+        """
+        p = self.params
+        theta = x @ self._theta_row
+        counts = sensors.encoder_counts(theta, p.encoder)
+        volts = x @ self._volt_row
+        if self._rng is not None and self._noise_std > 0.0:
+            volts = volts + self._noise_std * self._rng.standard_normal(self.batch)
+        sampled = sensors.adc_quantize(volts, p.strain_gauge)
+        strain = sensors.strain_from_bridge(sampled, p.strain_gauge)
+        defl = sensors.deflection_from_strain(strain, self._gauge_to_tip, p.link.thickness_m)
+        return SensorReadings(
+            encoder_counts=counts,
+            encoder_angle_rad=np.asarray(counts * p.encoder.resolution_rad, dtype=np.float64),
+            bridge_voltage_v=sampled,
+            tip_deflection_m=defl,
+        )
+
+    def truth(self, x: FloatArray, drive: FloatArray | float | None = None) -> GroundTruth:
+        """Ground truth at state ``x`` (pure: no noise drawn).
+
+        Parameters
+        ----------
+        x : ndarray, shape (B, n_states)
+            States at the sample time.
+        drive : ndarray (B,) or float, optional
+            Torque drive only: the hub torque acting now [N m], reported as ``hub_torque_nm``.
+
+        Returns
+        -------
+        GroundTruth
+        """
+        m = self.model
+        nd = self.ndof
+        theta = x @ m.hub_angle_row
+        current = x @ m.current_row
+        if self.config.drive == "torque":
+            torque = (
+                np.full(self.batch, np.nan)
+                if drive is None
+                else np.broadcast_to(np.asarray(drive, dtype=float), (self.batch,)).copy()
+            )
+        else:
+            torque = m.torque_per_amp * current
+        return GroundTruth(
+            hub_angle_rad=theta,
+            hub_rate_rad_s=x @ m.hub_rate_row,
+            coordinates=x[:, :nd].copy(),
+            coordinate_rates=x[:, nd : 2 * nd].copy(),
+            tip_deflection_m=x @ m.tip_deflection_row,
+            tip_position_m=x @ m.tip_position_row,
+            armature_current_a=current,
+            hub_torque_nm=torque,
+            limit_low=theta <= self._low + _STOP_TOL_RAD,
+            limit_high=theta >= self._high - _STOP_TOL_RAD,
+        )

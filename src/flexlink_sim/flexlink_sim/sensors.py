@@ -1,0 +1,89 @@
+"""Sensor models with the real resolution (section 3.3.2): encoder and strain-gauge bridge.
+
+All functions are pure and elementwise on arrays of any shape (batch first by convention).
+
+Strain-gauge chain: surface strain at the gauge ``eps = (T/2) y''(x_g)``; amplified bridge
+output ``v = G V_exc GF n_arms eps / 4`` (assumed quarter bridge, ``n_arms = 1``); the ADC
+quantizes ``v`` (two's complement, ``2**bits`` codes over ``+-range``); the calibration of
+eq. 3.41 turns the strain back into a tip deflection ``y = 2 eps L_b^2 / (3 T)``,
+``L_b = L - x_g``. For a static tip load on a cantilever and ``x_g = 0`` this is exact
+(``y''(0) = F L / EI`` and ``y(L) = F L^3 / (3 EI)``); for ``x_g > 0`` it returns
+``(L_b / L)^3`` times the true static tip deflection.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flexlink_sim.params import EncoderParams, StrainGaugeParams
+
+__all__ = [
+    "adc_quantize",
+    "bridge_voltage",
+    "deflection_from_strain",
+    "encoder_counts",
+    "strain_from_bridge",
+    "surface_strain",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def encoder_counts(theta_rad: FloatArray, encoder: EncoderParams) -> NDArray[np.int64]:
+    """Quadrature counts of the hub angle [counts], ``floor`` or ``round`` of theta / resolution.
+
+    Parameters
+    ----------
+    theta_rad : ndarray
+        Hub angle [rad] (encoder assumed at the hub/load side: 2 pi / 4096 = 0.0015 rad/count).
+    encoder : EncoderParams
+        Resolution and quantization rule.
+
+    Returns
+    -------
+    ndarray of int64, same shape
+    """
+    ratio = np.asarray(theta_rad, dtype=float) / encoder.resolution_rad
+    q = np.floor(ratio) if encoder.quantization == "floor" else np.rint(ratio)
+    return q.astype(np.int64)
+
+
+def surface_strain(curvature_1_m: FloatArray, thickness_m: float) -> FloatArray:
+    """Surface bending strain ``eps = (T/2) y''`` [m/m]."""
+    return np.asarray(curvature_1_m, dtype=float) * (0.5 * thickness_m)
+
+
+def bridge_voltage(strain: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+    """Amplified bridge output ``G V_exc GF n_arms eps / 4`` [V] (before the ADC)."""
+    return np.asarray(strain, dtype=float) * gauge.volts_per_strain
+
+
+def adc_quantize(voltage_v: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+    """Sample with the ADC: clip to the two's-complement range and round to the LSB [V]."""
+    lsb = gauge.adc_lsb_v
+    half = 2 ** (gauge.adc_bits - 1)
+    code = np.clip(np.rint(np.asarray(voltage_v, dtype=float) / lsb), -half, half - 1)
+    return np.asarray(code * lsb)
+
+
+def strain_from_bridge(voltage_v: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+    """Invert :func:`bridge_voltage`: strain [m/m] from the sampled bridge voltage [V]."""
+    return np.asarray(voltage_v, dtype=float) / gauge.volts_per_strain
+
+
+def deflection_from_strain(
+    strain: FloatArray, gauge_to_tip_m: float, thickness_m: float
+) -> FloatArray:
+    """Calibrated tip deflection of eq. 3.41, ``y = 2 eps L_b^2 / (3 T)`` [m].
+
+    Parameters
+    ----------
+    strain : ndarray
+        Surface strain at the gauge [m/m].
+    gauge_to_tip_m : float
+        ``L_b``, distance from the gauge to the free end [m].
+    thickness_m : float
+        Link thickness ``T`` [m].
+    """
+    return np.asarray(strain, dtype=float) * (2.0 * gauge_to_tip_m**2 / (3.0 * thickness_m))
