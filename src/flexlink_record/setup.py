@@ -21,6 +21,7 @@ setup(
         "console_scripts": [
             "foxglove_bridge = flexlink_record.foxglove_bridge_node:main",
             "recorder = flexlink_record.recorder_node:main",
+            "replay = flexlink_record.replay_node:main",
         ],
     },
 )
