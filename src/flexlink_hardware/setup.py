@@ -20,6 +20,8 @@ setup(
     ),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "driver = flexlink_hardware.driver_node:main",
+        ],
     },
 )

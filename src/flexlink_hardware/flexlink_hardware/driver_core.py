@@ -249,20 +249,19 @@ class ArmIO:
     def command_volts(self, current_a: float) -> float:
         """DAC volts for an armature current reference: ``current / gain`` [V].
 
+        A current beyond what the DAC range can command is clipped at the rails (the amplifier
+        saturates there as well).
+
         Raises
         ------
         DriverError
-            When the current is not finite or beyond what the DAC range can command.
+            When the current is not finite.
         """
         s = self.settings
         if not math.isfinite(current_a):
             raise DriverError(f"drive current {current_a!r} A is not a finite number")
-        if abs(current_a) > s.max_current_a + 1e-9:
-            raise DriverError(
-                f"drive current {current_a!r} A exceeds the +-{s.max_current_a} A the "
-                f"amplifier command range allows"
-            )
-        return current_a / s.amplifier_gain_a_v
+        limit = s.max_current_a
+        return max(-limit, min(limit, current_a)) / s.amplifier_gain_a_v
 
     def write_current(self, current_a: float) -> float:
         """Write the amplifier command for ``current_a`` [A]; return the DAC volts written.
