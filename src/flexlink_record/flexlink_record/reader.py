@@ -245,7 +245,10 @@ class BagReader:
         if decoder is None:
             info = self.topics[message.topic]
             schema = Schema(
-                id=0, name=info.msgtype, encoding="ros2msg", data=info.msgdef.encode("utf-8")
+                id=message.channel_id,
+                name=info.msgtype,
+                encoding="ros2msg",
+                data=info.msgdef.encode("utf-8"),
             )
             decoder = self._factory.decoder_for("cdr", schema)
             if decoder is None:  # pragma: no cover - cdr is always supported

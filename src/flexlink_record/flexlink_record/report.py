@@ -1,0 +1,399 @@
+"""``flexlink report``: Table 4.1 step metrics, the eq. 4.2 fitness and figures 4.8/4.11 from bags.
+
+Everything comes from what was *measured* and recorded (read only through
+:class:`~flexlink_record.reader.BagReader`):
+
+- hub angle ``theta`` [rad]: ``flexlink_msgs/EncoderReading.angle_rad``;
+- tip deflection ``y(L, t)`` [m]: ``flexlink_msgs/StrainGaugeReading.tip_deflection_m``;
+- tip position ``p(L, t) = L * theta + y`` [m] (thesis eq. 3.1 at x = L), joined on ``tick``;
+- time [s]: the encoder's ``header.stamp`` relative to the episode's first reading;
+- ``theta_d`` [rad]: the last ``flexlink_msgs/Setpoint`` recorded before the episode ended;
+- ``L`` [m]: ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``, else the run metadata
+  (``link_length_m``, ``preset.link.length_m`` or ``link.length_m``), else the caller's value.
+
+An episode is a run of increasing ticks; a bag holding several (a reset sets the tick back to 0)
+reports the last one unless told otherwise. The metrics are
+:func:`flexlink_tuning.metrics.step_metrics` (rise 10-90 %, settling 2 %, peak time, overshoot,
+steady-state error) of the tip position towards ``L * theta_d`` (Table 4.1) and of the hub angle
+towards ``theta_d``; the fitness is :func:`flexlink_tuning.fitness.mise_fitness` (eq. 4.2).
+Pure library; plots with matplotlib's Agg backend.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from itertools import pairwise
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from flexlink_tuning.fitness import mise_fitness
+from flexlink_tuning.metrics import StepMetrics, step_metrics
+from numpy.typing import NDArray
+
+from flexlink_record.errors import ReportError
+from flexlink_record.info import read_tick
+from flexlink_record.reader import BagReader
+
+__all__ = [
+    "ENCODER_TYPE",
+    "SETPOINT_TYPE",
+    "STRAIN_TYPE",
+    "BagReport",
+    "EpisodeSeries",
+    "format_reports",
+    "load_episode",
+    "plot_reports",
+    "report_bag",
+    "write_report",
+]
+
+ENCODER_TYPE = "flexlink_msgs/msg/EncoderReading"
+STRAIN_TYPE = "flexlink_msgs/msg/StrainGaugeReading"
+SETPOINT_TYPE = "flexlink_msgs/msg/Setpoint"
+
+
+@dataclass(frozen=True)
+class EpisodeSeries:
+    """One measured episode, joined on tick. Arrays have shape ``(T,)``.
+
+    Attributes
+    ----------
+    label : str
+        Legend text (run metadata ``label``/``method``, else the bag's name).
+    tick : ndarray of int64
+        Tick indices present in both sensor streams.
+    time_s : ndarray of float64
+        Encoder stamp minus the episode's first stamp [s].
+    hub_angle_rad, tip_deflection_m, tip_position_m : ndarray of float64
+        ``theta`` [rad], ``y(L, t)`` [m], ``p(L, t) = L theta + y`` [m].
+    theta_d_rad, link_length_m : float
+        Setpoint [rad] and link length [m].
+    episode : int
+        Index of the episode in the bag (0 = first).
+    episodes : int
+        Episodes found in the bag.
+    dropped_ticks : int
+        Ticks of the episode present in only one of the two sensor streams.
+    """
+
+    label: str
+    tick: NDArray[np.int64]
+    time_s: NDArray[np.float64]
+    hub_angle_rad: NDArray[np.float64]
+    tip_deflection_m: NDArray[np.float64]
+    tip_position_m: NDArray[np.float64]
+    theta_d_rad: float
+    link_length_m: float
+    episode: int
+    episodes: int
+    dropped_ticks: int
+
+
+@dataclass(frozen=True)
+class BagReport:
+    """Metrics of one bag: Table 4.1 of the tip, the same for the hub, and eq. 4.2."""
+
+    bag: str
+    series: EpisodeSeries
+    tip: StepMetrics
+    hub: StepMetrics
+    fitness_m2s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return a JSON-ready dict (NaN -> None)."""
+        s = self.series
+
+        def clean(d: dict[str, float]) -> dict[str, float | None]:
+            return {k: (None if not math.isfinite(v) else v) for k, v in d.items()}
+
+        return {
+            "bag": self.bag,
+            "label": s.label,
+            "episode": s.episode,
+            "episodes": s.episodes,
+            "samples": int(s.tick.size),
+            "dropped_ticks": s.dropped_ticks,
+            "duration_s": float(s.time_s[-1]) if s.time_s.size else 0.0,
+            "theta_d_rad": s.theta_d_rad,
+            "link_length_m": s.link_length_m,
+            "tip_target_m": s.link_length_m * s.theta_d_rad,
+            "tip": clean(self.tip.as_dict()),
+            "hub": clean(self.hub.as_dict()),
+            "fitness_m2s": self.fitness_m2s if math.isfinite(self.fitness_m2s) else None,
+        }
+
+
+def _one_topic(reader: BagReader, msgtype: str, wanted: str | None, what: str) -> str:
+    if wanted is not None:
+        if wanted not in reader.topics:
+            raise ReportError(f"bag {reader.path} has no topic {wanted!r} ({what})")
+        return wanted
+    names = sorted(n for n, t in reader.topics.items() if t.msgtype == msgtype)
+    if not names:
+        raise ReportError(f"bag {reader.path} has no {msgtype} topic ({what})")
+    preferred = [n for n in names if n.startswith("/flexlink/")]
+    return (preferred or names)[0]
+
+
+def _episodes(ticks: NDArray[np.int64]) -> list[slice]:
+    if ticks.size == 0:
+        return []
+    cuts = [0, *(np.flatnonzero(np.diff(ticks) < 0) + 1).tolist(), int(ticks.size)]
+    return [slice(a, b) for a, b in pairwise(cuts)]
+
+
+def _link_length(run: dict[str, Any]) -> float | None:
+    candidates: list[Any] = [run.get("link_length_m")]
+    for key in ("preset", "model"):
+        sub = run.get(key)
+        if isinstance(sub, dict) and isinstance(sub.get("link"), dict):
+            candidates.append(sub["link"].get("length_m"))
+    if isinstance(run.get("link"), dict):
+        candidates.append(run["link"].get("length_m"))
+    for value in candidates:
+        if isinstance(value, int | float) and not isinstance(value, bool) and value > 0:
+            return float(value)
+    return None
+
+
+def load_episode(
+    path: str | Path,
+    *,
+    episode: int = -1,
+    link_length_m: float | None = None,
+    theta_d_rad: float | None = None,
+    label: str | None = None,
+    encoder_topic: str | None = None,
+    strain_topic: str | None = None,
+    setpoint_topic: str | None = None,
+) -> EpisodeSeries:
+    """Read one episode's measured hub angle, tip deflection and tip position from a bag.
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag.
+    episode : int, optional
+        Which episode (Python index; default the last).
+    link_length_m, theta_d_rad : float, optional
+        Override ``L`` [m] / ``theta_d`` [rad] (otherwise from the setpoint and run metadata).
+    label : str, optional
+        Legend text.
+    encoder_topic, strain_topic, setpoint_topic : str, optional
+        Topic names; by default the bag's (only, or ``/flexlink/...``) topic of each type.
+
+    Raises
+    ------
+    ReportError
+        When a topic, the setpoint or the link length is missing, or the episode is empty.
+    """
+    with BagReader(path) as reader:
+        enc_topic = _one_topic(reader, ENCODER_TYPE, encoder_topic, "hub angle")
+        sg_topic = _one_topic(reader, STRAIN_TYPE, strain_topic, "tip deflection")
+        sp_name: str | None
+        try:
+            sp_name = _one_topic(reader, SETPOINT_TYPE, setpoint_topic, "setpoint")
+        except ReportError:
+            if setpoint_topic is not None:
+                raise
+            sp_name = None
+        run = reader.run_metadata()
+        enc: list[tuple[int, int, float, int]] = []
+        sg: list[tuple[int, float]] = []
+        setpoints: list[tuple[int, float, float]] = []
+        topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
+        for message, decoded in reader.decoded(topics):
+            if message.topic == enc_topic:
+                stamp = decoded.header.stamp
+                stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+                enc.append((int(decoded.tick), stamp_ns, float(decoded.angle_rad),
+                            message.log_time_ns))  # fmt: skip
+            elif message.topic == sg_topic:
+                sg.append((read_tick(message.data)[0], float(decoded.tip_deflection_m)))
+            else:
+                setpoints.append(
+                    (message.log_time_ns, float(decoded.hub_angle_rad),
+                     float(decoded.tip_position_m))
+                )  # fmt: skip
+        name = label or str(run.get("label") or run.get("method") or Path(path).name)
+    if not enc:
+        raise ReportError(f"bag {path}: no messages on {enc_topic}")
+    e_tick = np.array([r[0] for r in enc], dtype=np.int64)
+    e_slices = _episodes(e_tick)
+    s_tick = np.array([r[0] for r in sg], dtype=np.int64)
+    s_slices = _episodes(s_tick)
+    try:
+        e_sl = e_slices[episode]
+    except IndexError:
+        msg = f"bag {path} has {len(e_slices)} episode(s); episode={episode} does not exist"
+        raise ReportError(msg) from None
+    index = episode if episode >= 0 else len(e_slices) + episode
+    if len(s_slices) != len(e_slices):
+        msg = (
+            f"bag {path}: {len(e_slices)} encoder episode(s) but {len(s_slices)} strain-gauge "
+            "episode(s); cannot pair them"
+        )
+        raise ReportError(msg)
+    s_sl = s_slices[index]
+    e_t = e_tick[e_sl]
+    s_t = s_tick[s_sl]
+    common, ie, is_ = np.intersect1d(e_t, s_t, assume_unique=False, return_indices=True)
+    if common.size < 2:
+        raise ReportError(f"bag {path}: episode {index} has fewer than 2 joined samples")
+    e_rows = [enc[e_sl.start + i] for i in ie]
+    stamps = np.array([r[1] for r in e_rows], dtype=np.int64)
+    theta = np.array([r[2] for r in e_rows], dtype=np.float64)
+    y = np.array([sg[s_sl.start + i][1] for i in is_], dtype=np.float64)
+    end_log = max(r[3] for r in e_rows)
+    sp = [s for s in setpoints if s[0] <= end_log]
+    last = sp[-1] if sp else None
+    if theta_d_rad is None:
+        if last is not None:
+            theta_d_rad = last[1]
+        elif isinstance(run.get("theta_d_rad"), int | float):
+            theta_d_rad = float(run["theta_d_rad"])
+        else:
+            msg = (
+                f"bag {path}: no {SETPOINT_TYPE} before the episode's end and no theta_d_rad given"
+            )
+            raise ReportError(msg)
+    if link_length_m is None:
+        if last is not None and abs(last[1]) > 1e-12 and last[2] / last[1] > 0:
+            link_length_m = last[2] / last[1]
+        else:
+            link_length_m = _link_length(run)
+        if link_length_m is None:
+            msg = (
+                f"bag {path}: link length unknown (no setpoint with hub_angle_rad != 0, no "
+                "link_length_m / preset.link.length_m in the run metadata); give it explicitly"
+            )
+            raise ReportError(msg)
+    if not (link_length_m > 0 and math.isfinite(link_length_m)):
+        raise ReportError(f"link_length_m={link_length_m!r} must be a positive number")
+    dropped = int(e_t.size + s_t.size - 2 * common.size)
+    return EpisodeSeries(
+        label=name,
+        tick=common.astype(np.int64),
+        time_s=(stamps - stamps[0]) * 1e-9,
+        hub_angle_rad=theta,
+        tip_deflection_m=y,
+        tip_position_m=link_length_m * theta + y,
+        theta_d_rad=float(theta_d_rad),
+        link_length_m=float(link_length_m),
+        episode=index,
+        episodes=len(e_slices),
+        dropped_ticks=dropped,
+    )
+
+
+def report_bag(path: str | Path, **kwargs: Any) -> BagReport:
+    """Load an episode (:func:`load_episode` arguments) and compute its metrics and fitness."""
+    s = load_episode(path, **kwargs)
+    target = s.link_length_m * s.theta_d_rad
+    tip = step_metrics(s.time_s, s.tip_position_m, target)
+    hub = step_metrics(s.time_s, s.hub_angle_rad, s.theta_d_rad)
+    fitness = float(mise_fitness(s.time_s, s.tip_position_m, target))
+    return BagReport(str(path), s, tip, hub, fitness)
+
+
+_ROWS = (
+    ("Settling time (2 %)", "settling_time_s", "s"),
+    ("Rise time (10-90 %)", "rise_time_s", "s"),
+    ("Peak time", "peak_time_s", "s"),
+    ("Overshoot", "overshoot_pct", "%"),
+    ("Steady state error", "steady_state_error", "m"),
+)
+
+
+def format_reports(reports: list[BagReport]) -> str:
+    """Return Table 4.1 (tip position) for the bags side by side, plus the fitness."""
+    heads = [r.series.label for r in reports]
+    width = max([len(h) for h in heads] + [12])
+    lines = [f"{'Tip position':<22}" + "".join(f"  {h:>{width}}" for h in heads)]
+    for title, key, unit in _ROWS:
+        cells = []
+        for r in reports:
+            value = getattr(r.tip, key)
+            text = "-" if not math.isfinite(value) else f"{value:.4g} {unit}"
+            cells.append(f"  {text:>{width}}")
+        lines.append(f"{title:<22}" + "".join(cells))
+    lines.append(
+        f"{'Fitness eq. 4.2':<22}"
+        + "".join(f"  {f'{r.fitness_m2s:.4g} m^2 s':>{width}}" for r in reports)
+    )
+    hub_cells = []
+    for r in reports:
+        value = r.hub.settling_time_s
+        text = "-" if not math.isfinite(value) else f"{value:.4g} s"
+        hub_cells.append(f"  {text:>{width}}")
+    lines.append(f"{'Hub settling (2 %)':<22}" + "".join(hub_cells))
+    return "\n".join(lines)
+
+
+def plot_reports(reports: list[BagReport], out_dir: Path) -> list[Path]:
+    """Draw figures 4.8/4.11 (a) hub angle, (b) tip deflection, (c) tip trajectory as PNGs.
+
+    Several bags are overlaid (e.g. GA vs BFO). Returns the files written.
+    """
+    import matplotlib  # noqa: PLC0415 - plotting is optional for the metrics
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    panels = (
+        ("hub_angle.png", "(a) Hub angle", "hub angle θ [rad]", "hub_angle_rad"),
+        ("tip_deflection.png", "(b) Tip deflection", "tip deflection y(L,t) [m]",
+         "tip_deflection_m"),
+        ("tip_trajectory.png", "(c) Tip trajectory", "tip position p(L,t) [m]", "tip_position_m"),
+    )  # fmt: skip
+    written: list[Path] = []
+    for filename, title, ylabel, field_name in panels:
+        fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+        for r in reports:
+            s = r.series
+            ax.plot(s.time_s, getattr(s, field_name), label=s.label, linewidth=1.2)
+        ref = reports[0].series
+        if field_name == "hub_angle_rad":
+            ax.axhline(ref.theta_d_rad, color="k", linestyle="--", linewidth=0.8, label="θ_d")
+        elif field_name == "tip_position_m":
+            target = ref.link_length_m * ref.theta_d_rad
+            ax.axhline(target, color="k", linestyle="--", linewidth=0.8, label="L θ_d")
+            ax.axhspan(target - 0.02 * abs(target), target + 0.02 * abs(target),
+                       color="0.85", zorder=0, label="±2 %")  # fmt: skip
+        else:
+            ax.axhline(0.0, color="k", linewidth=0.6)
+        ax.set_title(title)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, linewidth=0.4)
+        ax.legend(loc="best", fontsize="small")
+        fig.tight_layout()
+        path = out_dir / filename
+        fig.savefig(path)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def write_report(
+    bags: list[str | Path], out_dir: str | Path, **kwargs: Any
+) -> tuple[list[BagReport], dict[str, Any]]:
+    """Report every bag: PNGs and ``report.json`` into ``out_dir``; return reports and JSON.
+
+    Raises
+    ------
+    ReportError
+        When ``bags`` is empty or a bag lacks what the report needs.
+    """
+    if not bags:
+        raise ReportError("no bag given")
+    out = Path(out_dir)
+    reports = [report_bag(b, **kwargs) for b in bags]
+    figures = plot_reports(reports, out)
+    data = {"bags": [r.as_dict() for r in reports], "figures": [str(f) for f in figures]}
+    (out / "report.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    return reports, data
