@@ -17,6 +17,7 @@ Sensors (:meth:`Plant.sense`) have the real resolution, see :mod:`flexlink_sim.s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,6 +119,8 @@ class Plant:
         ``None``: noise-free sensors. An int seeds ``numpy.random.default_rng`` for the
         strain-gauge noise (``strain_gauge.noise_std_v``), drawn once per :meth:`sense` call as
         ``B`` standard normals, so seeded runs are reproducible sample for sample.
+    hard_stops : bool
+        Apply the limit-switch hard stops (default). ``False`` gives the purely linear model.
 
     Attributes
     ----------
@@ -138,6 +141,8 @@ class Plant:
         dt_s: float = 1e-3,
         batch: int = 1,
         noise_seed: int | None = None,
+        *,
+        hard_stops: bool = True,
     ) -> None:
         if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
             raise PlantError(f"batch must be an integer >= 1, got {batch!r}")
@@ -152,13 +157,25 @@ class Plant:
         self.ndof = self.model.ndof
         self.length_m = params.link.length_m
         self._shape = (self.batch, self.n_states)
-        self._PhiT = np.ascontiguousarray(self.discrete.Phi.T)
-        self._Gamma = self.discrete.Gamma.copy()
         m = self.model
+        mot = params.motor
+        # x @ W = [Phi x | K_b N_r theta_dot / R_a | theta(Phi x)]
+        self._W = np.ascontiguousarray(
+            np.column_stack(
+                [
+                    self.discrete.Phi.T,
+                    m.hub_rate_row * (m.back_emf_v_s / mot.armature_resistance_ohm),
+                    self.discrete.Phi.T @ m.hub_angle_row,
+                ]
+            )
+        )
+        self._Gamma = self.discrete.Gamma.copy()
+        self._gamma_theta = float(self._Gamma @ m.hub_angle_row)
         self._theta_row = m.hub_angle_row
         self._rate_row = m.hub_rate_row
-        self._low = params.limits.low_rad
-        self._high = params.limits.high_rad
+        self.hard_stops = bool(hard_stops)
+        self._low = params.limits.low_rad if hard_stops else -math.inf
+        self._high = params.limits.high_rad if hard_stops else math.inf
         # hard-stop projections in state space
         beam = m.beam
         minv_a = np.linalg.solve(beam.M, beam.hub_angle_map)
@@ -174,12 +191,9 @@ class Plant:
         self._noise_std = sg.noise_std_v
         self._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
         self._gauge_to_tip = params.link.length_m - sg.position_m
-        # compliance
+        # voltage compliance: |R_a i_ref + K_b N_r theta_dot| <= V_max
         self._current = config.drive == "current"
-        mot = params.motor
-        self._ra = mot.armature_resistance_ohm
-        self._kbn = m.back_emf_v_s
-        self._vmax = params.amplifier.max_voltage_v
+        self._imax = params.amplifier.max_voltage_v / mot.armature_resistance_ohm
         self.compliance_limited = np.zeros(self.batch, dtype=bool)
 
     # -----------------------------------------------------------------------------------------
@@ -223,35 +237,64 @@ class Plant:
         ndarray, shape (B, n_states)
             States at t_k+1 (a new array).
         """
-        if not isinstance(x, np.ndarray) or x.shape != self._shape:
+        if x.__class__ is not np.ndarray or x.shape != self._shape:
             raise PlantError(
                 f"x must be an ndarray of shape {self._shape}, got "
                 f"{getattr(x, 'shape', type(x).__name__)}"
             )
-        d = np.asarray(drive, dtype=float)
-        if d.shape != (self.batch,):
-            if d.size == 1:
-                d = np.full(self.batch, float(d.reshape(-1)[0]))
-            else:
-                raise PlantError(f"drive must have shape ({self.batch},), got {d.shape}")
+        n = self.n_states
+        # one product gives Phi x, the back-EMF current (K_b N_r theta_dot / R_a) and theta
+        # of Phi x: the hot path for B = 1 then works on Python floats.
+        xr = x @ self._W
+        if self.batch == 1:
+            dv = float(drive[0]) if drive.__class__ is np.ndarray and drive.size == 1 else None
+            if dv is None:
+                dv = float(self._drive_array(drive)[0])
+            if not math.isfinite(dv):
+                raise PlantError(f"drive must be finite, got {drive!r}")
+            if self._current:
+                i_emf = float(xr[0, n])
+                total = dv + i_emf
+                limited = total > self._imax or total < -self._imax
+                if limited:
+                    dv = math.copysign(self._imax, total) - i_emf
+                self.compliance_limited[0] = limited
+            x_next = xr[:, :n] + dv * self._Gamma
+            theta = float(xr[0, n + 1]) + dv * self._gamma_theta
+            if theta > self._high or theta < self._low:
+                limit, outward = (self._high, 1.0) if theta > self._high else (self._low, -1.0)
+                row = x_next[0]
+                row -= (theta - limit) * self._pos_proj
+                rate = float(row @ self._rate_row)
+                if outward * rate > 0.0:
+                    row -= rate * self._vel_proj
+            return x_next
+        d = self._drive_array(drive)
         if not np.isfinite(d).all():
             raise PlantError(f"drive must be finite, got {d}")
         if self._current:
-            emf = self._kbn * (x @ self._rate_row)
-            hi = (self._vmax - emf) / self._ra
-            lo = (-self._vmax - emf) / self._ra
-            clipped = np.minimum(np.maximum(d, lo), hi)
-            np.not_equal(clipped, d, out=self.compliance_limited)
-            d = clipped
-        x_next = x @ self._PhiT
-        x_next += d[:, None] * self._Gamma
-        theta = x_next @ self._theta_row
-        over = theta > self._high
-        under = theta < self._low
+            emf_b = xr[:, n]
+            total_b = d + emf_b
+            limited_b = np.abs(total_b) > self._imax
+            self.compliance_limited[:] = limited_b
+            if limited_b.any():
+                d = np.where(limited_b, np.copysign(self._imax, total_b) - emf_b, d)
+        x_next = xr[:, :n] + d[:, None] * self._Gamma
+        theta_b = xr[:, n + 1] + d * self._gamma_theta
+        over = theta_b > self._high
+        under = theta_b < self._low
         if over.any() or under.any():
-            self._stop(x_next, theta, over, self._high, 1.0)
-            self._stop(x_next, theta, under, self._low, -1.0)
+            self._stop(x_next, theta_b, over, self._high, 1.0)
+            self._stop(x_next, theta_b, under, self._low, -1.0)
         return x_next
+
+    def _drive_array(self, drive: FloatArray | float) -> FloatArray:
+        d = np.asarray(drive, dtype=float)
+        if d.shape != (self.batch,):
+            if d.size == 1:
+                return np.full(self.batch, float(d.reshape(-1)[0]))
+            raise PlantError(f"drive must have shape ({self.batch},), got {d.shape}")
+        return d
 
     def _stop(
         self, x: FloatArray, theta: FloatArray, hit: BoolArray, limit: float, outward: float

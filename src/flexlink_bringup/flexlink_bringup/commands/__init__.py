@@ -5,5 +5,12 @@ listing its module name here.
 """
 
 COMMANDS: list[str] = [
+    "modes",
+    "simulate",
+    "up",
     "tune",
+    "plot",
+    "bag",
+    "replay",
+    "report",
 ]

@@ -1,0 +1,115 @@
+"""Print the natural frequencies of the link model (AMM beta_j L and frequencies, or FEM).
+
+``--boundary clamped`` fixes the hub angle (the thesis' clamped-with-tip-mass modes, eq.
+3.19-3.20); ``--boundary hub`` gives the flexible frequencies of the whole slewing link with
+the hub inertia. ``--boundary clamped --no-payload`` is the textbook clamped-free beam. The
+printed parameters are the SI values the model used. See docs/model.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from flexlink_sim.beam import BeamError
+from flexlink_sim.model import ModelConfig, build_beam
+from flexlink_sim.params import load_preset
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``flexlink modes`` flags."""
+    parser.add_argument("--preset", default="link2", help="preset name or YAML path (link2)")
+    parser.add_argument("--model", choices=["amm", "fem"], default="amm", help="beam model")
+    parser.add_argument("--modes", type=int, default=2, help="AMM flexible modes (default 2)")
+    parser.add_argument("--elements", type=int, default=1, help="FEM elements (default 1)")
+    parser.add_argument(
+        "--boundary", choices=["hub", "clamped"], default="hub", help="root boundary (hub)"
+    )
+    parser.add_argument("--no-payload", action="store_true", help="drop the tip mass/inertia")
+    parser.add_argument("--json", action="store_true", help="print JSON on stdout")
+
+
+def modes_report(
+    preset: str,
+    *,
+    model: str,
+    n_modes: int,
+    n_elements: int,
+    boundary: str,
+    payload: bool,
+) -> dict[str, Any]:
+    """Return the ``flexlink modes --json`` document (SI units).
+
+    ``hub_inertia`` is J_h of eq. 3.5 (it enters the hub boundary; the clamped boundary fixes
+    theta so J_h does not affect its frequencies).
+    """
+    params = load_preset(preset)
+    try:
+        config = ModelConfig(
+            model=model,  # type: ignore[arg-type]
+            n_modes=n_modes,
+            n_elements=n_elements,
+            boundary=boundary,  # type: ignore[arg-type]
+            payload=payload,
+            drive="torque",
+        )
+        beam = build_beam(params, config)
+    except BeamError as exc:
+        raise ValueError(str(exc)) from exc
+    link = params.link
+    report: dict[str, Any] = {
+        "preset": params.name,
+        "model": model,
+        "boundary": boundary,
+        "frequencies_hz": [float(f) for f in beam.frequencies_hz],
+        "EI": link.EI,
+        "rho_A": link.rho_A,
+        "length": link.length_m,
+        "hub_inertia": params.hub_inertia_kg_m2,
+        "tip_mass": params.payload.tip_mass_kg if payload else 0.0,
+        "tip_inertia": params.payload.tip_inertia_kg_m2 if payload else 0.0,
+    }
+    if model == "amm":
+        report["n_modes"] = n_modes
+        report["beta_L"] = [float(b) for b in beam.beta_L] if beam.beta_L is not None else []
+    else:
+        report["n_elements"] = n_elements
+    return report
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``flexlink modes``."""
+    report = modes_report(
+        args.preset,
+        model=args.model,
+        n_modes=args.modes,
+        n_elements=args.elements,
+        boundary=args.boundary,
+        payload=not args.no_payload,
+    )
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(
+        f"preset {report['preset']}  model {report['model']}  boundary {report['boundary']}  "
+        f"payload {'no' if args.no_payload else 'yes'}"
+    )
+    print(
+        f"EI = {report['EI']:.6g} N m^2   rho_A = {report['rho_A']:.6g} kg/m   "
+        f"L = {report['length']:.6g} m"
+    )
+    print(
+        f"J_h = {report['hub_inertia']:.6g} kg m^2   m_p = {report['tip_mass']:.6g} kg   "
+        f"J_p = {report['tip_inertia']:.6g} kg m^2"
+    )
+    header = f"{'mode':>4}  {'f [Hz]':>14}"
+    if "beta_L" in report:
+        header += f"  {'beta L':>12}"
+    print(header)
+    for k, f in enumerate(report["frequencies_hz"]):
+        line = f"{k + 1:>4}  {f:>14.6f}"
+        if "beta_L" in report:
+            line += f"  {report['beta_L'][k]:>12.6f}"
+        print(line)
+    return 0
