@@ -7,10 +7,5 @@ listing its module name here.
 COMMANDS: list[str] = [
     "modes",
     "simulate",
-    "up",
     "tune",
-    "plot",
-    "bag",
-    "replay",
-    "report",
 ]
