@@ -16,7 +16,7 @@ PYTHON_PACKAGES = [p for p in PACKAGES if (ROOT / "src" / p / "setup.py").exists
 # Executables the issues name (`ros2 run <package> <node>`): a contract others script against.
 REQUIRED_EXECUTABLES: dict[str, set[str]] = {
     "flexlink_bringup": {"flexlink"},
-    "flexlink_record": {"foxglove_bridge"},
+    "flexlink_record": {"foxglove_bridge", "recorder", "replay"},
 }
 
 

@@ -8,4 +8,7 @@ COMMANDS: list[str] = [
     "modes",
     "simulate",
     "tune",
+    "bag",
+    "replay",
+    "report",
 ]
