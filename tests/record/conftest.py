@@ -1,0 +1,140 @@
+"""Helpers of the recording tests: synthetic episodes, an rclpy context, node processes."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from ament_index_python.packages import get_package_prefix
+from flexlink_record.writer import BagWriter
+from rclpy.context import Context
+from rclpy.serialization import serialize_message
+
+from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
+
+
+def executable(package: str, name: str) -> str:
+    """Return the path ``ros2 run package name`` would start."""
+    return str(Path(get_package_prefix(package)) / "lib" / package / name)
+
+
+@dataclass
+class Episode:
+    """A synthetic measured step response (shape (T,) arrays) and its setpoint."""
+
+    tick: np.ndarray
+    time_s: np.ndarray
+    hub_angle_rad: np.ndarray
+    tip_deflection_m: np.ndarray
+    theta_d_rad: float
+    link_length_m: float
+
+
+def make_episode(n: int = 2000, dt: float = 1e-3, wn: float = 6.0, zeta: float = 0.6) -> Episode:
+    """A second-order hub response plus a decaying 10 Hz link vibration (made-up data)."""
+    t = np.arange(n) * dt
+    wd = wn * np.sqrt(1 - zeta**2)
+    theta_d = 0.5
+    theta = theta_d * (
+        1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    )
+    y = -0.01 * np.exp(-3.0 * t) * np.sin(2 * np.pi * 10.0 * t)
+    return Episode(np.arange(n, dtype=np.int64), t, theta, y, theta_d, 0.22)
+
+
+def write_episode_bag(path: Path, ep: Episode, *, t0_ns: int = 1_700_000_000_000_000_000) -> None:
+    """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`."""
+    with BagWriter(path) as bag:
+        enc = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
+        sg = bag.add_topic("/flexlink/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
+        sp = bag.add_topic("/flexlink/setpoint", "flexlink_msgs/msg/Setpoint")
+        bag.add_run_metadata({"method": path.name, "preset": {"link": {"length_m": 0.22}}})
+        bag.write(sp, t0_ns, serialize_message(
+            Setpoint(hub_angle_rad=ep.theta_d_rad, tip_position_m=ep.link_length_m * ep.theta_d_rad)
+        ))  # fmt: skip
+        for j, t, th, y in zip(ep.tick, ep.time_s, ep.hub_angle_rad, ep.tip_deflection_m,
+                               strict=True):  # fmt: skip
+            m = EncoderReading(tick=int(j), angle_rad=float(th), counts_per_rev=4096)
+            stamp = round(float(t) * 1e9)
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            m.header.frame_id = "hub"
+            log = t0_ns + 1_000_000 + stamp
+            bag.write(enc, log, serialize_message(m))
+            g = StrainGaugeReading(tick=int(j), tip_deflection_m=float(y))
+            g.header = m.header
+            bag.write(sg, log + 10_000, serialize_message(g))
+
+
+@pytest.fixture
+def episode() -> Episode:
+    return make_episode()
+
+
+@pytest.fixture
+def rclpy_context() -> Iterator[object]:
+    """An initialised rclpy context for in-test nodes (shut down afterwards)."""
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+class NodeProcess:
+    """A node started as its own process; stopped with SIGINT unless killed."""
+
+    def __init__(self, argv: list[str], log: Path) -> None:
+        self.log_path = log
+        self._log = log.open("wb")
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            code = self.proc.wait(timeout=timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            self._log.close()
+        return code
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+
+@pytest.fixture
+def start_node(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    started: list[NodeProcess] = []
+
+    def _start(package: str, name: str, *ros_args: str) -> NodeProcess:
+        argv = [executable(package, name), "--ros-args", *ros_args]
+        proc = NodeProcess(argv, tmp_path / f"{name}_{len(started)}.log")
+        started.append(proc)
+        return proc
+
+    yield _start
+    for proc in started:
+        if proc.proc.poll() is None:
+            proc.stop(signal.SIGKILL)
+
+
+def spin_until(node: object, executor: object, condition: Callable[[], bool],
+               timeout: float) -> bool:  # fmt: skip
+    """Spin ``executor`` until ``condition()`` or ``timeout`` [s]; return the condition."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.02)  # type: ignore[attr-defined]
+    return condition()
