@@ -49,16 +49,19 @@ def make_episode(n: int = 2000, dt: float = 1e-3, wn: float = 6.0, zeta: float =
     return Episode(np.arange(n, dtype=np.int64), t, theta, y, theta_d, 0.22)
 
 
-def write_episode_bag(path: Path, ep: Episode, *, t0_ns: int = 1_700_000_000_000_000_000) -> None:
+def write_episode_bag(
+    path: Path, ep: Episode, *, t0_ns: int = 1_700_000_000_000_000_000, setpoint: bool = True
+) -> None:
     """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`."""
     with BagWriter(path) as bag:
         enc = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
         sg = bag.add_topic("/flexlink/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
         sp = bag.add_topic("/flexlink/setpoint", "flexlink_msgs/msg/Setpoint")
         bag.add_run_metadata({"method": path.name, "preset": {"link": {"length_m": 0.22}}})
-        bag.write(sp, t0_ns, serialize_message(
-            Setpoint(hub_angle_rad=ep.theta_d_rad, tip_position_m=ep.link_length_m * ep.theta_d_rad)
-        ))  # fmt: skip
+        if setpoint:
+            target = ep.link_length_m * ep.theta_d_rad
+            msg = Setpoint(hub_angle_rad=ep.theta_d_rad, tip_position_m=target)
+            bag.write(sp, t0_ns, serialize_message(msg))
         for j, t, th, y in zip(ep.tick, ep.time_s, ep.hub_angle_rad, ep.tip_deflection_m,
                                strict=True):  # fmt: skip
             m = EncoderReading(tick=int(j), angle_rad=float(th), counts_per_rev=4096)
