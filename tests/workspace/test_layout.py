@@ -16,7 +16,11 @@ PYTHON_PACKAGES = [p for p in PACKAGES if (ROOT / "src" / p / "setup.py").exists
 # Executables the issues name (`ros2 run <package> <node>`): a contract others script against.
 REQUIRED_EXECUTABLES: dict[str, set[str]] = {
     "flexlink_bringup": {"flexlink"},
+    "flexlink_hardware": {"driver"},
+    "flexlink_sim": {"plant", "amplifier"},
+    "flexlink_control": {"controller"},
     "flexlink_record": {"foxglove_bridge", "recorder", "replay"},
+    "flexlink_tuning": {"tuner"},
 }
 
 

@@ -119,7 +119,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
         "plant_service_prefix",
         "/flexlink/plant",
         "also offer reset_episode/run_episode "
-        "under this prefix (empty: only under the driver's own name)",
+        "under this prefix (none: only under the driver's own name)",
         read_only=True,
     ),
     ParamSpec(
@@ -174,7 +174,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
         self.destroy_publisher(self.pub_truth)  # a real arm has no ground truth
         prefix = str(self.dv["plant_service_prefix"]).rstrip("/")
-        if prefix and prefix != self.get_fully_qualified_name():
+        if prefix not in ("", "none") and prefix != self.get_fully_qualified_name():
             self.service_node.create_service(
                 ResetEpisode, f"{prefix}/reset_episode", self._on_reset
             )

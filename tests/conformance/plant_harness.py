@@ -1,0 +1,217 @@
+"""Start a plant implementation as a real process and talk to it like the graph does.
+
+The test process plays the amplifier: it answers every ``encoder`` tick with a ``motor_drive``
+computed by a Python function of the tick (so a test controls the drive exactly), records what
+the plant publishes and calls its services.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from ament_index_python.packages import get_package_prefix
+from diagnostic_msgs.msg import DiagnosticArray
+from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from flexlink_msgs.msg import EncoderReading, MotorDrive, Setpoint, StrainGaugeReading
+from flexlink_msgs.srv import ResetEpisode, RunEpisode
+
+NAMESPACE = "/flexlink"
+
+
+def param_args(params: dict[str, Any]) -> list[str]:
+    out: list[str] = []
+    for key, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        out += ["-p", f"{key}:={text}"]
+    return out
+
+
+@dataclass
+class PlantProcess:
+    """One plant implementation running in its own process under ``/flexlink``."""
+
+    package: str
+    executable: str
+    params: dict[str, Any]
+    node_name: str
+    proc: subprocess.Popen[bytes] | None = None
+    log_path: Path | None = None
+
+    def start(self, log_dir: Path) -> None:
+        exe = Path(get_package_prefix(self.package)) / "lib" / self.package / self.executable
+        self.log_path = log_dir / f"{self.package}_{self.executable}.log"
+        log = self.log_path.open("wb")
+        self.proc = subprocess.Popen(
+            [str(exe), "--ros-args", "-r", f"__ns:={NAMESPACE}", *param_args(self.params)],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=dict(os.environ),
+        )
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace") if self.log_path else ""
+
+    def stop(self) -> int | None:
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
+
+
+@dataclass
+class Recorded:
+    encoder: list[EncoderReading] = field(default_factory=list)
+    strain: list[StrainGaugeReading] = field(default_factory=list)
+    joint: list[JointState] = field(default_factory=list)
+    setpoints: list[Setpoint] = field(default_factory=list)
+    diagnostics: list[DiagnosticArray] = field(default_factory=list)
+
+
+class FakeAmplifier(Node):
+    """Answers each encoder tick j with motor_drive tick j = ``drive_fn(j)`` amperes.
+
+    ``drive_fn`` returning None sends nothing for that tick (a dead amplifier).
+    """
+
+    def __init__(self, plant_node: str, context: rclpy.Context) -> None:
+        super().__init__("conformance_probe", namespace=NAMESPACE, context=context)
+        self.rec = Recorded()
+        self.drive_fn: Callable[[int], float | None] = lambda j: 0.0
+        self.pub = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
+        self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
+        self.create_subscription(
+            StrainGaugeReading, "strain_gauge", lambda m: self.rec.strain.append(m), SENSOR_QOS
+        )
+        self.create_subscription(
+            JointState, "joint_states", lambda m: self.rec.joint.append(m), SENSOR_QOS
+        )
+        self.create_subscription(
+            Setpoint, "setpoint", lambda m: self.rec.setpoints.append(m), LATCHED_QOS
+        )
+        self.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda m: self.rec.diagnostics.append(m), 10
+        )
+        base = f"{NAMESPACE}/{plant_node}"
+        self.reset_cli = self.create_client(ResetEpisode, f"{base}/reset_episode")
+        self.run_cli = self.create_client(RunEpisode, f"{base}/run_episode")
+
+    def _on_encoder(self, msg: EncoderReading) -> None:
+        self.rec.encoder.append(msg)
+        value = self.drive_fn(int(msg.tick))
+        if value is None:
+            return
+        out = MotorDrive(
+            tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=float(value), enabled=True
+        )
+        out.header.stamp = msg.header.stamp
+        self.pub.publish(out)
+
+
+class Probe:
+    """The test side of the graph: a FakeAmplifier spun in a background thread."""
+
+    def __init__(self, plant_node: str) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = FakeAmplifier(plant_node, self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.errors: list[str] = []
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=0.01)
+            except Exception as exc:  # keep spinning; the test sees the error
+                self.errors.append(repr(exc))
+
+    def wait_for(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout_s} s waiting for {what}")
+            time.sleep(0.01)
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        n = self.node
+        self.wait_for(
+            lambda: n.reset_cli.service_is_ready() and n.run_cli.service_is_ready(),
+            timeout_s,
+            "the plant's services",
+        )
+        self.wait_for(
+            lambda: (
+                n.pub.get_subscription_count() > 0
+                and n.count_publishers(n.resolve_topic_name("encoder")) > 0
+            ),
+            timeout_s,
+            "the plant's topics to match",
+        )
+
+    def call(self, client: Any, request: Any, timeout_s: float) -> Any:
+        future = client.call_async(request)
+        self.wait_for(future.done, timeout_s, f"service {client.srv_name}")
+        return future.result()
+
+    def episode(
+        self,
+        drive_fn: Callable[[int], float | None],
+        *,
+        theta0: float = 0.0,
+        setpoint: float = 0.0,
+        duration_s: float = 0.5,
+        timeout_s: float = 60.0,
+    ) -> tuple[Any, Any, Recorded]:
+        """Reset, run one episode answering ticks with ``drive_fn``; return both responses."""
+        n = self.node
+        reset = self.call(
+            n.reset_cli,
+            ResetEpisode.Request(
+                initial_hub_angle_rad=theta0, setpoint_rad=setpoint, duration_s=duration_s
+            ),
+            timeout_s,
+        )
+        n.rec = Recorded(diagnostics=n.rec.diagnostics, setpoints=n.rec.setpoints)
+        n.drive_fn = drive_fn
+        run = self.call(n.run_cli, RunEpisode.Request(duration_s=0.0), timeout_s)
+        time.sleep(0.05)  # the last best-effort messages
+        n.drive_fn = lambda j: 0.0
+        return reset, run, n.rec
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def stamp_ns(msg: Any) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def angle_of_counts(counts: int, cpr: int) -> float:
+    return counts * 2.0 * math.pi / cpr
