@@ -1,0 +1,392 @@
+"""The ``graph`` backend: score candidates on the running node graph (simulated or real arm).
+
+For each candidate, one after the other (one graph runs one episode at a time):
+
+1. set ``kp``, ``kd``, ``kf`` through the controller's standard parameter service
+   (``<ns>/controller/set_parameters``, rcl_interfaces/srv/SetParameters);
+2. ``<ns>/plant/reset_episode`` (setpoint and duration from the tuning settings; the plant
+   publishes the latched ``setpoint`` the controller regulates to). In ``realtime`` mode (the
+   real arm) the reset homes the arm, and the backend then waits ``settle_s`` and until the
+   encoder reports no motion before the episode starts;
+3. ``<ns>/plant/run_episode``, while collecting ``encoder``, ``strain_gauge`` and ``motor_drive``
+   by tick (and ``ground_truth``'s limit flags when a simulated plant publishes them);
+4. score ``p = L * encoder angle + strain-gauge deflection`` with
+   :func:`flexlink_tuning.scoring.score_episode`, the function the batch backend uses, with
+   ``L`` from the plant's ``setpoint`` message (``tip_position_m / hub_angle_rad``).
+
+A tick missing from what was received (a best-effort message lost) makes the episode be run
+again (up to ``retries`` times), so the score is always computed on every tick.
+
+This module imports rclpy (node layer); the optimizers and scoring do not.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from numpy.typing import NDArray
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from flexlink_msgs.msg import (
+    EncoderReading,
+    MotorDrive,
+    PlantGroundTruth,
+    Setpoint,
+    StrainGaugeReading,
+)
+from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_tuning.core import GAIN_NAMES, TuningError
+from flexlink_tuning.scoring import score_episode
+from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
+
+__all__ = ["GraphBackend", "GraphEpisode", "GraphError", "GraphEvaluator"]
+
+#: Deep best-effort queue: compatible with the sensor-data publishers, loses nothing at 1 kHz.
+_STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5000,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+_LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+class GraphError(TuningError):
+    """The graph is not there, a service refused or timed out, or ticks stayed missing."""
+
+
+@dataclass
+class GraphEpisode:
+    """What one graph episode measured (arrays of shape (T,), by tick).
+
+    Attributes
+    ----------
+    time_s : ndarray
+        ``tick * dt`` [s].
+    encoder_angle_rad, tip_deflection_m : ndarray
+        Encoder angle [rad], strain-gauge deflection [m].
+    saturated, limit_low, limit_high : ndarray of bool
+        Amplifier clipped the command; limit switches (False when not published).
+    length_m, setpoint_rad : float
+        L [m] and theta_d [rad] from the plant's ``setpoint`` message.
+    wall_time_s : float
+        Wall time of ``run_episode`` [s].
+    late_ticks : int
+        Realtime: ticks whose drive was late.
+    """
+
+    time_s: NDArray[np.float64]
+    encoder_angle_rad: NDArray[np.float64]
+    tip_deflection_m: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    limit_low: NDArray[np.bool_]
+    limit_high: NDArray[np.bool_]
+    length_m: float
+    setpoint_rad: float
+    wall_time_s: float
+    late_ticks: int
+
+    @property
+    def measured_tip_position_m(self) -> NDArray[np.float64]:
+        """``L * encoder angle + deflection`` [m], shape (T,)."""
+        return self.length_m * self.encoder_angle_rad + self.tip_deflection_m
+
+
+class GraphEvaluator:
+    """Evaluate gains on the graph through ``node`` (which the caller spins via ``executor``).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that owns the clients and subscriptions (the tuner node or a private one).
+    executor : rclpy.executors.Executor
+        Executor ``node`` is added to; spun here while waiting.
+    episode, fitness : EpisodeSettings, FitnessSettings
+        Setpoint, duration and the scoring rule.
+    namespace : str
+        Namespace of the graph (``/flexlink``).
+    mode : {"lockstep", "realtime"}
+        How the plant runs; ``realtime`` adds the home-and-settle wait.
+    timeout_s : float
+        Limit for each service answer [s] (an episode gets ``timeout_s + 20 * duration``).
+    settle_s : float
+        Realtime: wait at least this long after the reset [s].
+    retries : int
+        Re-runs of an episode with missing ticks.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        executor: Executor,
+        episode: EpisodeSettings,
+        fitness: FitnessSettings,
+        *,
+        namespace: str = "/flexlink",
+        mode: str = "lockstep",
+        timeout_s: float = 30.0,
+        settle_s: float = 1.0,
+        retries: int = 2,
+    ) -> None:
+        if mode not in ("lockstep", "realtime"):
+            raise GraphError(f"mode must be lockstep or realtime, got {mode!r}")
+        self.node, self.executor = node, executor
+        self.episode, self.fitness = episode, fitness
+        self.mode, self.timeout_s, self.settle_s, self.retries = mode, timeout_s, settle_s, retries
+        ns = namespace.rstrip("/")
+        self._reset = node.create_client(ResetEpisode, f"{ns}/plant/reset_episode")
+        self._run = node.create_client(RunEpisode, f"{ns}/plant/run_episode")
+        self._params = AsyncParameterClient(node, f"{ns}/controller")
+        self._enc: dict[int, float] = {}
+        self._sg: dict[int, float] = {}
+        self._sat: dict[int, bool] = {}
+        self._lim: dict[int, tuple[bool, bool]] = {}
+        self.setpoint: Setpoint | None = None
+        self._collect = False
+        self.episodes = 0
+        self.episode_wall_s = 0.0
+        node.create_subscription(EncoderReading, f"{ns}/encoder", self._on_enc, _STREAM_QOS)
+        node.create_subscription(StrainGaugeReading, f"{ns}/strain_gauge", self._on_sg, _STREAM_QOS)
+        node.create_subscription(MotorDrive, f"{ns}/motor_drive", self._on_drive, _STREAM_QOS)
+        node.create_subscription(
+            PlantGroundTruth, f"{ns}/ground_truth", self._on_truth, _STREAM_QOS
+        )
+        node.create_subscription(Setpoint, f"{ns}/setpoint", self._on_setpoint, _LATCHED_QOS)
+        self._enc_topic = f"{ns}/encoder"
+        self._last_enc = (0.0, math.nan)
+
+    # -------------------------------------------------------------- callbacks
+    def _on_enc(self, msg: EncoderReading) -> None:
+        self._last_enc = (time.monotonic(), msg.angle_rad)
+        if self._collect:
+            self._enc[int(msg.tick)] = float(msg.angle_rad)
+
+    def _on_sg(self, msg: StrainGaugeReading) -> None:
+        if self._collect:
+            self._sg[int(msg.tick)] = float(msg.tip_deflection_m)
+
+    def _on_drive(self, msg: MotorDrive) -> None:
+        if self._collect:
+            self._sat[int(msg.tick)] = bool(msg.saturated)
+
+    def _on_truth(self, msg: PlantGroundTruth) -> None:
+        if self._collect:
+            self._lim[int(msg.tick)] = (bool(msg.limit_low), bool(msg.limit_high))
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        self.setpoint = msg
+
+    # -------------------------------------------------------------- plumbing
+    def _spin_until(self, future: Future, what: str, timeout_s: float) -> Any:
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise GraphError(f"{what}: no answer within {timeout_s:.0f} s")
+            self.executor.spin_once(timeout_sec=0.05)
+        result = future.result()
+        if result is None:
+            raise GraphError(f"{what}: the call failed ({future.exception()!r})")
+        return result
+
+    def wait_for_graph(self, timeout_s: float | None = None) -> None:
+        """Spin until the plant's services and the controller's parameter service exist."""
+        limit = self.timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            missing = [c.srv_name for c in (self._reset, self._run) if not c.service_is_ready()]
+            if not self._params.services_are_ready():
+                missing.append(f"{self._params.remote_node_name}/set_parameters")
+            if self.node.count_publishers(self._enc_topic) < 1:
+                missing.append(f"a publisher of {self._enc_topic}")
+            if not missing:
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+        raise GraphError(f"graph not up after {limit:.0f} s: missing {', '.join(missing)}")
+
+    def set_gains(self, gains: NDArray[np.float64]) -> None:
+        """Set ``kp, kd, kf`` on the controller; raise naming the refusal."""
+        params = [Parameter(n, value=float(v)) for n, v in zip(GAIN_NAMES, gains, strict=True)]
+        resp = self._spin_until(
+            self._params.set_parameters(params), "controller set_parameters", self.timeout_s
+        )
+        bad = [
+            f"{p.name}: {r.reason}"
+            for p, r in zip(params, resp.results, strict=True)
+            if not r.successful
+        ]
+        if bad:
+            raise GraphError(f"controller refused gains {gains.tolist()}: {'; '.join(bad)}")
+
+    def _wait_still(self) -> None:
+        """Realtime: wait ``settle_s``, then until the encoder angle stops changing."""
+        end = time.monotonic() + self.settle_s
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        deadline = time.monotonic() + self.timeout_s
+        prev = self._last_enc[1]
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.2)
+            now = self._last_enc[1]
+            if now == prev or math.isnan(now):  # no motion (or no stream between episodes)
+                return
+            prev = now
+        raise GraphError(f"the arm did not come to rest within {self.timeout_s:.0f} s")
+
+    def run_one(self, gains: NDArray[np.float64]) -> GraphEpisode:
+        """Run one episode with ``gains`` and return what was measured, by tick."""
+        ep = self.episode
+        self.set_gains(np.asarray(gains, dtype=np.float64))
+        for attempt in range(self.retries + 1):
+            req = ResetEpisode.Request(
+                initial_hub_angle_rad=0.0, setpoint_rad=ep.setpoint_rad, duration_s=ep.duration_s
+            )
+            resp = self._spin_until(self._reset.call_async(req), "reset_episode", self.timeout_s)
+            if not resp.success:
+                raise GraphError(f"reset_episode refused: {resp.message}")
+            if self.mode == "realtime":
+                self._wait_still()
+            # the latched setpoint of this reset (length and target)
+            deadline = time.monotonic() + self.timeout_s
+            while (self.setpoint is None or self.setpoint.hub_angle_rad != ep.setpoint_rad) and (
+                time.monotonic() < deadline
+            ):
+                self.executor.spin_once(timeout_sec=0.02)
+            if self.setpoint is None or self.setpoint.hub_angle_rad != ep.setpoint_rad:
+                raise GraphError("no setpoint message from the plant after reset_episode")
+            for d in (self._enc, self._sg, self._sat, self._lim):
+                d.clear()
+            self._collect = True
+            try:
+                run = self._spin_until(
+                    self._run.call_async(RunEpisode.Request(duration_s=ep.duration_s)),
+                    "run_episode",
+                    self.timeout_s + 20.0 * ep.duration_s,
+                )
+                n = ep.n_ticks
+                drain = time.monotonic() + 1.0
+                while time.monotonic() < drain and not (
+                    len(self._enc) >= n and len(self._sg) >= n and len(self._sat) >= n
+                ):
+                    self.executor.spin_once(timeout_sec=0.01)
+            finally:
+                self._collect = False
+            if not run.success:
+                raise GraphError(f"run_episode failed: {run.message}")
+            ticks = range(n)
+            if all(j in self._enc and j in self._sg for j in ticks):
+                break
+            self.node.get_logger().warning(
+                f"episode {self.episodes}: {n - len(self._enc)} encoder / {n - len(self._sg)} "
+                f"strain-gauge ticks missing, run {attempt + 1} of {self.retries + 1}"
+            )
+        else:
+            raise GraphError(f"ticks still missing after {self.retries + 1} runs")
+        self.episodes += 1
+        self.episode_wall_s += float(run.wall_time_s)
+        sp = self.setpoint
+        length = sp.tip_position_m / sp.hub_angle_rad
+        return GraphEpisode(
+            time_s=np.arange(n, dtype=np.float64) * ep.dt_s,
+            encoder_angle_rad=np.array([self._enc[j] for j in ticks]),
+            tip_deflection_m=np.array([self._sg[j] for j in ticks]),
+            saturated=np.array([self._sat.get(j, False) for j in ticks]),
+            limit_low=np.array([self._lim.get(j, (False, False))[0] for j in ticks]),
+            limit_high=np.array([self._lim.get(j, (False, False))[1] for j in ticks]),
+            length_m=float(length),
+            setpoint_rad=float(sp.hub_angle_rad),
+            wall_time_s=float(run.wall_time_s),
+            late_ticks=int(run.late_ticks),
+        )
+
+    def score(self, e: GraphEpisode) -> float:
+        """Penalised eq. 4.2 fitness of one graph episode [m^2 s]."""
+        ep = self.episode
+        col = (slice(None), None)
+        return float(
+            score_episode(
+                e.time_s,
+                e.measured_tip_position_m[col],
+                e.length_m * e.setpoint_rad,
+                duration_s=ep.duration_s,
+                dt_s=ep.dt_s,
+                settings=self.fitness,
+                limit_low=e.limit_low[col],
+                limit_high=e.limit_high[col],
+                saturated=e.saturated[col],
+            )[0]
+        )
+
+    def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Fitness ``(N,)`` [m^2 s] of ``(N, 3)`` gains, one graph episode each."""
+        g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+        return np.array([self.score(self.run_one(row)) for row in g], dtype=np.float64)
+
+
+class GraphBackend:
+    """A :class:`GraphEvaluator` on its own rclpy context, node and executor (for the CLI).
+
+    Parameters
+    ----------
+    episode, fitness : EpisodeSettings, FitnessSettings
+        As for the batch backend.
+    namespace, mode, timeout_s : see :class:`GraphEvaluator`.
+    domain_id : int, optional
+        ROS domain of the graph (default: ``ROS_DOMAIN_ID``).
+    """
+
+    def __init__(
+        self,
+        episode: EpisodeSettings,
+        fitness: FitnessSettings,
+        *,
+        namespace: str = "/flexlink",
+        mode: str = "lockstep",
+        timeout_s: float = 30.0,
+        domain_id: int | None = None,
+    ) -> None:
+        self.context = Context()
+        kw: dict[str, Any] = {} if domain_id is None else {"domain_id": domain_id}
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO, **kw)
+        self.node = rclpy.create_node("tuner_client", namespace=namespace, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.evaluator = GraphEvaluator(
+            self.node,
+            self.executor,
+            episode,
+            fitness,
+            namespace=namespace,
+            mode=mode,
+            timeout_s=timeout_s,
+        )
+        self._waited = False
+
+    def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Fitness ``(N,)`` of ``(N, 3)`` gains on the graph."""
+        if not self._waited:
+            self.evaluator.wait_for_graph()
+            self._waited = True
+        return self.evaluator(gains)
+
+    def close(self) -> None:
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
