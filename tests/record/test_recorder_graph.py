@@ -1,0 +1,142 @@
+"""The recorder node in a real rclpy graph: counts, late topics, metadata, SIGINT, SIGKILL."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import spin_until
+from flexlink_record.info import read_tick
+from flexlink_record.reader import BagReader
+from flexlink_record.recover import recover_bag
+from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosbags.rosbag2 import Reader as RosbagsReader
+from std_msgs.msg import String
+
+from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
+
+pytestmark = pytest.mark.graph
+
+
+def _deadline_publish(count: int, period_s: float, publish: object) -> list[float]:
+    """Call ``publish(j)`` for j < count at a fixed period; return the wall times [s]."""
+    times = []
+    start = time.perf_counter()
+    for j in range(count):
+        target = start + j * period_s
+        while time.perf_counter() < target:
+            pass
+        publish(j)  # type: ignore[operator]
+        times.append(time.time())
+    return times
+
+
+def test_recorded_episode_has_every_message_and_the_run_metadata(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    meta = tmp_path / "run.yaml"
+    meta.write_text(yaml.safe_dump({"preset": {"name": "link1", "link": {"length_m": 0.22}},
+                                    "gains": {"kp": 17.9569, "kd": 3.9904, "kf": 1.2505},
+                                    "model": "amm"}))  # fmt: skip
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "scenario:=graph test",
+        "-p", f"run_metadata_file:={meta}", "-p", "discovery_period_s:=0.1",
+        "-p", "exclude:=['/flexlink/ignored']",
+    )  # fmt: skip
+    node = Node("plant_stub", namespace="/flexlink", context=rclpy_context)  # type: ignore[arg-type]
+    node.declare_parameter("kp", 17.9569)
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(node)
+    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+    sg = node.create_publisher(StrainGaugeReading, "strain_gauge", SENSOR_QOS)
+    cmd = node.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
+    sp = node.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
+    ignored = node.create_publisher(String, "ignored", 10)
+    other = node.create_publisher(String, "/not_flexlink", 10)
+    sp.publish(Setpoint(hub_angle_rad=0.5, tip_position_m=0.11))
+    pubs = (enc, sg, cmd, sp)
+    assert spin_until(node, executor, lambda: all(p.get_subscription_count() for p in pubs), 20.0)
+
+    def tick(j: int) -> None:
+        enc.publish(EncoderReading(tick=j, angle_rad=j * 1e-4))
+        sg.publish(StrainGaugeReading(tick=j, tip_deflection_m=1e-5))
+        cmd.publish(MotorCommand(tick=j, voltage_v=1.0))
+
+    n = 1000
+    _deadline_publish(n, 1e-3, tick)  # 1 kHz, one tick = 3 messages
+    for _ in range(5):
+        ignored.publish(String(data="no"))
+        other.publish(String(data="no"))
+    late = node.create_publisher(String, "late", 10)  # appears after the start
+    assert spin_until(node, executor, lambda: late.get_subscription_count() > 0, 10.0)
+    for k in range(7):
+        late.publish(String(data=f"late {k}"))
+    spin_until(node, executor, lambda: False, 1.0)  # serve the parameter services, let it drain
+    assert recorder.stop(signal.SIGINT) == 0, recorder.output()  # type: ignore[attr-defined]
+    executor.remove_node(node)
+    node.destroy_node()
+
+    bag = tmp_path / "bag"
+    with RosbagsReader(bag) as reader:  # rosbags reads metadata.yaml + MCAP
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/flexlink/encoder"] == n
+    assert counts["/flexlink/strain_gauge"] == n
+    assert counts["/flexlink/motor_voltage"] == n
+    assert counts["/flexlink/setpoint"] == 1
+    assert counts["/flexlink/late"] == 7
+    assert "/flexlink/ignored" not in counts and "/not_flexlink" not in counts
+    with (bag / "bag_0.mcap").open("rb") as stream:  # mcap + mcap_ros2 decode it
+        mreader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        ticks = [m.tick for _, _, _, m in mreader.iter_decoded_messages(["/flexlink/encoder"])]
+        assert sorted(ticks) == list(range(n))
+    with BagReader(bag) as reader:
+        run = reader.run_metadata()
+        params = reader.metadata_records()["flexlink_parameters"]
+        qos = reader.topics["/flexlink/encoder"].offered_qos_profiles[0]
+    assert run["gains"] == {"kp": 17.9569, "kd": 3.9904, "kf": 1.2505}
+    assert run["model"] == "amm" and run["scenario"] == "graph test"
+    assert run["recorder"]["chunk_duration_s"] == 0.5
+    assert "flexlink_record" in run["software"]
+    assert '"kp": 17.9569' in params["/flexlink/plant_stub"]
+    assert qos["reliability"] == "best_effort"
+    assert (bag / "metadata.yaml").exists()
+
+
+def test_sigkill_then_recover_loses_at_most_the_last_chunk(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    chunk_s = 0.2
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
+        "-p", f"chunk_duration_s:={chunk_s}", "-p", "parameter_namespace:=''",
+    )  # fmt: skip
+    node = Node("killer", namespace="/flexlink", context=rclpy_context)  # type: ignore[arg-type]
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(node)
+    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+    assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
+    sent = _deadline_publish(1500, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
+    t_kill = time.time()
+    assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL  # type: ignore[attr-defined]
+    executor.remove_node(node)
+    node.destroy_node()
+    assert not (tmp_path / "bag" / "metadata.yaml").exists()
+    result = recover_bag(tmp_path / "bag")
+    with BagReader(result.output) as reader:
+        ticks = [read_tick(m.data)[0] for m in reader.messages(["/flexlink/encoder"])]
+    assert ticks == list(range(len(ticks))), "a contiguous prefix, in order"
+    # Bound: a chunk is closed once its oldest message is chunk_duration_s old (checked every
+    # 64 messages and by a 0.1 s timer); a SIGKILL keeps what was written (page cache).
+    bound_s = chunk_s + 0.2
+    must_have = sum(1 for t in sent if t < t_kill - bound_s)
+    assert len(ticks) >= must_have, (len(ticks), must_have)
+    assert must_have > 1000
