@@ -100,16 +100,16 @@ class FakeAmplifier(Node):
         self.pub = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
         self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
         self.create_subscription(
-            StrainGaugeReading, "strain_gauge", lambda m: self.rec.strain.append(m), SENSOR_QOS
+            StrainGaugeReading, "strain_gauge", self.rec.strain.append, SENSOR_QOS
         )
         self.create_subscription(
-            JointState, "joint_states", lambda m: self.rec.joint.append(m), SENSOR_QOS
+            JointState, "joint_states", self.rec.joint.append, SENSOR_QOS
         )
         self.create_subscription(
-            Setpoint, "setpoint", lambda m: self.rec.setpoints.append(m), LATCHED_QOS
+            Setpoint, "setpoint", self.rec.setpoints.append, LATCHED_QOS
         )
         self.create_subscription(
-            DiagnosticArray, "/diagnostics", lambda m: self.rec.diagnostics.append(m), 10
+            DiagnosticArray, "/diagnostics", self.rec.diagnostics.append, 10
         )
         base = f"{NAMESPACE}/{plant_node}"
         self.reset_cli = self.create_client(ResetEpisode, f"{base}/reset_episode")

@@ -89,7 +89,7 @@ def test_missing_command_means_zero_drive(plant: tuple[PlantProcess, Probe]) -> 
     """The amplifier dies at tick 150: within the plant's drive timeout the hub stops
     accelerating (it coasts), instead of keeping the last current."""
     _, probe = plant
-    reset, run, rec = probe.episode(lambda j: 0.1 if j < 150 else None, duration_s=0.45)
+    reset, _run, rec = probe.episode(lambda j: 0.1 if j < 150 else None, duration_s=0.45)
     assert reset.success, reset.message
     ticks, angles = _angles(rec)
     t = ticks * DT_S
@@ -106,7 +106,7 @@ def test_missing_command_means_zero_drive(plant: tuple[PlantProcess, Probe]) -> 
     v1, v2 = mean_rate(250, 330), mean_rate(330, 410)
     kept = acc_driven * 0.08  # what the velocity would grow by in 80 ms with the drive kept
     assert abs(v2 - v1) < 0.25 * kept, (v1, v2, acc_driven)
-    reset, run, _ = probe.episode(lambda j: 0.0, theta0=0.0, duration_s=0.05)
+    reset, _run, _ = probe.episode(lambda j: 0.0, theta0=0.0, duration_s=0.05)
     assert reset.success
 
 
