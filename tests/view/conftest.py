@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 import subprocess
+import threading
 from collections.abc import Iterator
 
 import pytest
-from view_support import bridge_executable, free_port, wait_for_port
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from view_support import FakePlant, bridge_executable, free_port, wait_for_port
 
 
 @pytest.fixture
@@ -37,3 +41,28 @@ def bridge() -> Iterator[tuple[int, subprocess.Popen[bytes]]]:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+@pytest.fixture
+def plant() -> Iterator[FakePlant]:
+    context = Context()
+    rclpy.init(context=context)
+    node = FakePlant(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)

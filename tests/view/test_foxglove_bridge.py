@@ -7,14 +7,10 @@ and must get back exactly the values the publisher sent, tick by tick.
 from __future__ import annotations
 
 import asyncio
-import math
-import threading
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
-import rclpy
 import websockets
 from flexlink_record.foxglove_bridge import (
     BridgeError,
@@ -23,91 +19,21 @@ from flexlink_record.foxglove_bridge import (
     to_foxglove_parameter,
 )
 from flexlink_record.foxglove_bridge_node import subscription_qos
-from flexlink_sim.node_support import COMMAND_QOS, SENSOR_QOS
 from mcap_ros2._dynamic import generate_dynamic
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from view_support import SUBPROTOCOLS, FoxgloveClient
-
-from flexlink_msgs.msg import EncoderReading, MotorCommand, PlantGroundTruth, StrainGaugeReading
+from view_support import (
+    NS,
+    SUBPROTOCOLS,
+    FakePlant,
+    FoxgloveClient,
+    deflection_value,
+    encoder_value,
+    voltage_value,
+)
 
 pytestmark = pytest.mark.graph
 
-NS = "/flexlink"
 N_TICKS = 200
-
-
-def encoder_value(j: int) -> float:
-    return 0.3 * math.sin(0.01 * j)
-
-
-def deflection_value(j: int) -> float:
-    return 1e-3 * math.cos(0.02 * j)
-
-
-def voltage_value(j: int) -> float:
-    return 2.0 - 0.01 * j
-
-
-class FakePlant(Node):
-    """Publishes the per-tick plant messages with values known from the tick index."""
-
-    def __init__(self, context: Context) -> None:
-        super().__init__("plant", namespace=NS, context=context)
-        self.declare_parameter("kp", 2.5)
-        self.declare_parameter("model", "amm")
-        self.encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
-        self.strain = self.create_publisher(StrainGaugeReading, "strain_gauge", SENSOR_QOS)
-        self.truth = self.create_publisher(PlantGroundTruth, "ground_truth", SENSOR_QOS)
-        self.command = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
-
-    def publish_tick(self, j: int) -> None:
-        sec, nsec = divmod(j * 1_000_000, 1_000_000_000)
-        enc = EncoderReading(tick=j, counts=j * 3, counts_per_rev=4096, angle_rad=encoder_value(j))
-        enc.header.stamp.sec, enc.header.stamp.nanosec = sec, nsec
-        enc.header.frame_id = "hub"
-        self.encoder.publish(enc)
-        sg = StrainGaugeReading(tick=j, bridge_voltage_v=0.5, tip_deflection_m=deflection_value(j))
-        sg.header.stamp.sec, sg.header.stamp.nanosec = sec, nsec
-        self.strain.publish(sg)
-        gt = PlantGroundTruth(
-            tick=j,
-            model="amm",
-            hub_angle_rad=encoder_value(j),
-            coordinates=[deflection_value(j), 0.25 * j],
-            tip_deflection_m=deflection_value(j),
-            tip_position_m=0.9 * encoder_value(j) + deflection_value(j),
-        )
-        gt.header.stamp.sec, gt.header.stamp.nanosec = sec, nsec
-        self.truth.publish(gt)
-        self.command.publish(MotorCommand(tick=j, voltage_v=voltage_value(j)))
-
-
-@pytest.fixture
-def plant() -> Iterator[FakePlant]:
-    context = Context()
-    rclpy.init(context=context)
-    node = FakePlant(context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    stop = threading.Event()
-
-    def spin() -> None:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
-        yield node
-    finally:
-        stop.set()
-        thread.join(timeout=5)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def wait_for(predicate: Any, timeout_s: float = 20.0) -> None:

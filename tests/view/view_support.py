@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import socket
 import struct
 import subprocess
@@ -13,6 +14,18 @@ from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import get_package_prefix
+from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from rclpy.context import Context
+from rclpy.node import Node
+
+from flexlink_msgs.msg import (
+    EncoderReading,
+    MotorCommand,
+    MotorDrive,
+    PlantGroundTruth,
+    Setpoint,
+    StrainGaugeReading,
+)
 
 #: Subprotocols a Foxglove client offers: the SDK server speaks the first (the renamed protocol,
 #: same framing as the second, which the original ws-protocol spec names).
@@ -95,3 +108,69 @@ class FoxgloveClient:
 
 def python_exe() -> str:
     return sys.executable
+
+
+NS = "/flexlink"
+
+
+def encoder_value(j: int) -> float:
+    return 0.3 * math.sin(0.01 * j)
+
+
+def deflection_value(j: int) -> float:
+    return 1e-3 * math.cos(0.02 * j)
+
+
+def voltage_value(j: int) -> float:
+    return 2.0 - 0.01 * j
+
+
+def current_value(j: int) -> float:
+    return 0.1 * math.sin(0.05 * j)
+
+
+def truth_current_value(j: int) -> float:
+    return 0.9 * current_value(j)
+
+
+class FakePlant(Node):
+    """Publishes the per-tick plant messages with values known from the tick index."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__("plant", namespace=NS, context=context)
+        self.declare_parameter("kp", 2.5)
+        self.declare_parameter("model", "amm")
+        self.encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+        self.strain = self.create_publisher(StrainGaugeReading, "strain_gauge", SENSOR_QOS)
+        self.truth = self.create_publisher(PlantGroundTruth, "ground_truth", SENSOR_QOS)
+        self.command = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
+        self.drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
+        self.setpoint = self.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
+
+    def publish_tick(self, j: int) -> None:
+        sec, nsec = divmod(j * 1_000_000, 1_000_000_000)
+        enc = EncoderReading(tick=j, counts=j * 3, counts_per_rev=4096, angle_rad=encoder_value(j))
+        enc.header.stamp.sec, enc.header.stamp.nanosec = sec, nsec
+        enc.header.frame_id = "hub"
+        self.encoder.publish(enc)
+        sg = StrainGaugeReading(tick=j, bridge_voltage_v=0.5, tip_deflection_m=deflection_value(j))
+        sg.header.stamp.sec, sg.header.stamp.nanosec = sec, nsec
+        self.strain.publish(sg)
+        gt = PlantGroundTruth(
+            tick=j,
+            model="amm",
+            hub_angle_rad=encoder_value(j),
+            coordinates=[deflection_value(j), 0.25 * j],
+            tip_deflection_m=deflection_value(j),
+            tip_position_m=0.9 * encoder_value(j) + deflection_value(j),
+            armature_current_a=truth_current_value(j),
+        )
+        gt.header.stamp.sec, gt.header.stamp.nanosec = sec, nsec
+        self.truth.publish(gt)
+        self.command.publish(MotorCommand(tick=j, voltage_v=voltage_value(j)))
+        drive = MotorDrive(tick=j, mode=0, current_a=current_value(j), enabled=True)
+        drive.header.stamp.sec, drive.header.stamp.nanosec = sec, nsec
+        self.drive.publish(drive)
+
+    def publish_setpoint(self, theta_d: float, length_m: float = 0.9) -> None:
+        self.setpoint.publish(Setpoint(hub_angle_rad=theta_d, tip_position_m=length_m * theta_d))

@@ -8,6 +8,7 @@ COMMANDS: list[str] = [
     "modes",
     "simulate",
     "tune",
+    "plot",
     "bag",
     "replay",
     "report",
