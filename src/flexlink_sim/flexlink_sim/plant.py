@@ -164,7 +164,9 @@ class Plant:
             np.column_stack(
                 [
                     self.discrete.Phi.T,
-                    m.hub_rate_row * (m.back_emf_v_s / mot.armature_resistance_ohm),
+                    m.hub_rate_row * (m.back_emf_v_s / mot.armature_resistance_ohm)
+                    if config.drive == "current"
+                    else np.zeros(self.n_states),
                     self.discrete.Phi.T @ m.hub_angle_row,
                 ]
             )
@@ -193,7 +195,9 @@ class Plant:
         self._gauge_to_tip = params.link.length_m - sg.position_m
         # voltage compliance: |R_a i_ref + K_b N_r theta_dot| <= V_max
         self._current = config.drive == "current"
-        self._imax = params.amplifier.max_voltage_v / mot.armature_resistance_ohm
+        self._imax = (
+            params.amplifier.max_voltage_v / mot.armature_resistance_ohm if self._current else 0.0
+        )
         self.compliance_limited = np.zeros(self.batch, dtype=bool)
 
     # -----------------------------------------------------------------------------------------

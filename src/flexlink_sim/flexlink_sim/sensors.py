@@ -28,9 +28,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+ArrayOrFloat = NDArray[np.float64] | float
 
 
-def encoder_counts(theta_rad: FloatArray, encoder: EncoderParams) -> NDArray[np.int64]:
+def encoder_counts(theta_rad: ArrayOrFloat, encoder: EncoderParams) -> NDArray[np.int64]:
     """Quadrature counts of the hub angle [counts], ``floor`` or ``round`` of theta / resolution.
 
     Parameters
@@ -49,17 +50,17 @@ def encoder_counts(theta_rad: FloatArray, encoder: EncoderParams) -> NDArray[np.
     return q.astype(np.int64)
 
 
-def surface_strain(curvature_1_m: FloatArray, thickness_m: float) -> FloatArray:
+def surface_strain(curvature_1_m: ArrayOrFloat, thickness_m: float) -> FloatArray:
     """Surface bending strain ``eps = (T/2) y''`` [m/m]."""
     return np.asarray(curvature_1_m, dtype=float) * (0.5 * thickness_m)
 
 
-def bridge_voltage(strain: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+def bridge_voltage(strain: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
     """Amplified bridge output ``G V_exc GF n_arms eps / 4`` [V] (before the ADC)."""
     return np.asarray(strain, dtype=float) * gauge.volts_per_strain
 
 
-def adc_quantize(voltage_v: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+def adc_quantize(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
     """Sample with the ADC: clip to the two's-complement range and round to the LSB [V]."""
     lsb = gauge.adc_lsb_v
     half = 2 ** (gauge.adc_bits - 1)
@@ -67,13 +68,13 @@ def adc_quantize(voltage_v: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
     return np.asarray(code * lsb)
 
 
-def strain_from_bridge(voltage_v: FloatArray, gauge: StrainGaugeParams) -> FloatArray:
+def strain_from_bridge(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
     """Invert :func:`bridge_voltage`: strain [m/m] from the sampled bridge voltage [V]."""
     return np.asarray(voltage_v, dtype=float) / gauge.volts_per_strain
 
 
 def deflection_from_strain(
-    strain: FloatArray, gauge_to_tip_m: float, thickness_m: float
+    strain: ArrayOrFloat, gauge_to_tip_m: float, thickness_m: float
 ) -> FloatArray:
     """Calibrated tip deflection of eq. 3.41, ``y = 2 eps L_b^2 / (3 T)`` [m].
 

@@ -1,0 +1,304 @@
+"""Plant: exact ZOH vs a stiff ODE solver, energy, hard stops, compliance, sensors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from flexlink_sim.model import ModelConfig, ModelError, build_continuous_model, discretize
+from flexlink_sim.openloop import bangbang_drive, simulate_open_loop
+from flexlink_sim.params import PlantParams, load_preset
+from flexlink_sim.plant import Plant, PlantError
+from flexlink_sim.sensors import (
+    adc_quantize,
+    bridge_voltage,
+    deflection_from_strain,
+    encoder_counts,
+    strain_from_bridge,
+    surface_strain,
+)
+from scipy.integrate import solve_ivp
+
+
+@pytest.fixture(scope="module")
+def link2() -> PlantParams:
+    return load_preset("link2")
+
+
+def _undamped(p: PlantParams, **motor: float) -> PlantParams:
+    return dataclasses.replace(
+        p,
+        damping=dataclasses.replace(
+            p.damping, modal_zeta=0.0, rayleigh_alpha_1_s=0.0, rayleigh_beta_s=0.0
+        ),
+        hub=dataclasses.replace(p.hub, viscous_friction_nm_s_rad=0.0),
+        motor=dataclasses.replace(p.motor, **motor),
+    )
+
+
+@pytest.mark.parametrize("model", ["amm", "fem"])
+def test_zoh_matches_radau_on_bangbang(link2: PlantParams, model: str) -> None:
+    # link1: the 0.5 N m test stays far from the stops (0.19 rad); link2 without stops
+    for params in (load_preset("link1"), link2):
+        config = ModelConfig(model=model, drive="torque")  # type: ignore[arg-type]
+        plant = Plant(params, config, dt_s=1e-3, hard_stops=False)
+        drive = bangbang_drive(1.0, 1e-3)
+        rec = simulate_open_loop(plant, drive)
+        A, B = plant.model.A, plant.model.B
+        x = np.zeros(plant.n_states)
+        theta = [0.0]
+        segments = [(0.0, 0.3, 0.5), (0.3, 0.6, -0.5), (0.6, 1.0, 0.0)]
+        t_eval_all = rec.time_s
+        out_t: list[float] = [0.0]
+        for t0, t1, tau in segments:
+            t_eval = t_eval_all[(t_eval_all > t0 + 1e-12) & (t_eval_all <= t1 + 1e-12)]
+            sol = solve_ivp(
+                lambda _t, s, tau=tau, A=A, B=B: A @ s + B * tau,
+                (t0, t1),
+                x,
+                method="Radau",
+                rtol=1e-10,
+                atol=1e-12,
+                max_step=1e-3,
+                t_eval=t_eval,
+            )
+            theta += list(sol.y.T @ plant.model.hub_angle_row)
+            out_t += list(sol.t)
+            x = sol.y[:, -1]
+        assert np.allclose(out_t, t_eval_all)
+        np.testing.assert_allclose(rec.hub_angle_rad[:, 0], theta, atol=1e-6, rtol=0)
+
+
+def test_zoh_matches_radau_with_current_loop(link2: PlantParams) -> None:
+    # the stiff electrical pole (~1e4 rad/s) with the analog PI current loop, i_ref = 1 A
+    plant = Plant(link2, ModelConfig(drive="current"), hard_stops=False)
+    rec = simulate_open_loop(plant, np.ones(100))
+    A, B = plant.model.A, plant.model.B
+    sol = solve_ivp(
+        lambda _t, s: A @ s + B,
+        (0, 0.1),
+        np.zeros(plant.n_states),
+        method="Radau",
+        rtol=1e-10,
+        atol=1e-12,
+        max_step=1e-4,
+        t_eval=rec.time_s,
+    )
+    np.testing.assert_allclose(
+        rec.hub_angle_rad[:, 0], sol.y.T @ plant.model.hub_angle_row, atol=1e-8
+    )
+    np.testing.assert_allclose(
+        rec.armature_current_a[:, 0], sol.y.T @ plant.model.current_row, atol=1e-8
+    )
+
+
+def test_explicit_euler_would_be_unstable_but_zoh_is_not(link2: PlantParams) -> None:
+    m = build_continuous_model(link2, ModelConfig(drive="voltage"))
+    eig = np.linalg.eigvals(m.A)
+    assert np.max(np.abs(1 + eig * 1e-3)) > 1.5  # Euler at 1 ms: |1 + lambda dt| >> 1
+    d = discretize(m, 1e-3)
+    assert np.max(np.abs(np.linalg.eigvals(d.Phi))) <= 1.0 + 1e-12
+    with pytest.raises(ModelError, match="dt_s"):
+        discretize(m, 0.0)
+
+
+@pytest.mark.parametrize("model", ["amm", "fem"])
+@pytest.mark.parametrize("drive", ["torque", "voltage"])
+def test_energy_conserved_without_damping(link2: PlantParams, model: str, drive: str) -> None:
+    # R_a = 0 in voltage drive: the motor only converts (K_t = K_b), so kinetic + strain +
+    # magnetic energy must stay constant with the terminals shorted (u = 0).
+    params = _undamped(link2, armature_resistance_ohm=0.0)
+    cfg = ModelConfig(model=model, n_modes=3, n_elements=3, drive=drive)  # type: ignore[arg-type]
+    plant = Plant(params, cfg, hard_stops=False)
+    m = plant.model
+    x = np.zeros((1, plant.n_states))
+    # deflected, moving, with current: solve static tip load on the rotating frame
+    x[0, : m.ndof] = 1e-3 * m.beam.tip_force_input / np.linalg.norm(m.beam.tip_force_input)
+    x[0, m.ndof : 2 * m.ndof] = 0.2 * m.beam.rigid_shape
+    if drive == "voltage":
+        x[0, -1] = 0.3
+    e0 = float(m.energy(x[0]))
+    energies = []
+    for _ in range(10_000):  # 10 s
+        x = plant.step(x, 0.0)
+        energies.append(float(m.energy(x[0])))
+    assert e0 > 0
+    assert np.max(np.abs(np.array(energies) - e0)) / e0 < 1e-8
+
+
+def test_damping_dissipates(link2: PlantParams) -> None:
+    plant = Plant(link2, ModelConfig(drive="torque"), hard_stops=False)
+    m = plant.model
+    x = np.zeros((1, plant.n_states))
+    x[0, : m.ndof] = 1e-3 * m.beam.tip_force_input
+    e0 = float(m.energy(x[0]))
+    for _ in range(2000):
+        x = plant.step(x, 0.0)
+    assert float(m.energy(x[0])) < 0.2 * e0
+
+
+def test_fem_rayleigh_beta_gives_two_percent_on_first_mode(link2: PlantParams) -> None:
+    m = build_continuous_model(link2, ModelConfig(model="fem", n_elements=8, drive="torque"))
+    eig = np.linalg.eigvals(m.A)
+    osc = eig[np.abs(eig.imag) > 1.0]
+    first = osc[np.argmin(np.abs(osc))]
+    zeta = -first.real / abs(first)
+    assert zeta == pytest.approx(0.02, rel=0.02)
+
+
+def test_batch_rows_are_independent_and_equal_to_single(link2: PlantParams) -> None:
+    single = Plant(link2)
+    triple = Plant(link2, batch=3)
+    x1 = single.initial_state(0.1)
+    x3 = triple.initial_state(np.array([0.1, -0.2, 0.1]))
+    for k in range(500):
+        d = 1.0 if k < 250 else -4.0
+        x1 = single.step(x1, np.array([d]))
+        x3 = triple.step(x3, np.array([d, 0.5, d]))
+    np.testing.assert_allclose(x3[0], x1[0], rtol=1e-12, atol=1e-13)
+    np.testing.assert_array_equal(x3[0], x3[2])
+    assert triple.truth(x3).hub_angle_rad[1] != pytest.approx(x1[0, 0])
+
+
+def test_hard_stop_holds_hub_and_link_keeps_vibrating(link2: PlantParams) -> None:
+    plant = Plant(link2, ModelConfig(drive="torque"))
+    x = plant.initial_state(1.0)
+    hit = None
+    for k in range(1000):
+        x = plant.step(x, 0.5)
+        tr = plant.truth(x)
+        assert tr.hub_angle_rad[0] <= link2.limits.high_rad + 1e-12
+        if tr.limit_high[0] and hit is None:
+            hit = k
+    assert hit is not None
+    tr = plant.truth(x)
+    assert tr.limit_high[0] and not tr.limit_low[0]
+    assert tr.hub_rate_rad_s[0] == pytest.approx(0.0, abs=1e-9)
+    # torque reversed: the hub leaves the stop
+    ys = []
+    for _ in range(50):
+        x = plant.step(x, 0.0)
+        ys.append(plant.truth(x).tip_deflection_m[0])
+    assert np.ptp(ys) > 1e-4  # the flexible part still vibrates
+    for _ in range(200):
+        x = plant.step(x, -0.5)
+    assert plant.truth(x).hub_angle_rad[0] < link2.limits.high_rad - 0.01
+
+
+def test_voltage_compliance_limits_current_link1() -> None:
+    p = load_preset("link1")  # R_a = 11.5 ohm: 28 V allows only 2.43 A at rest
+    plant = Plant(p, ModelConfig(drive="current"))
+    x = plant.initial_state(0.0)
+    Ra, kbn = p.motor.armature_resistance_ohm, plant.model.back_emf_v_s
+    for k in range(20):
+        emf = kbn * plant.truth(x).hub_rate_rad_s[0]  # evaluated once per tick, at its start
+        x = plant.step(x, 5.0)
+        assert plant.compliance_limited[0]
+        i = plant.truth(x).armature_current_a[0]
+        # the loop settles within the tick on the clipped reference (28 - emf) / R_a
+        assert i == pytest.approx((28.0 - emf) / Ra, rel=2e-2), k
+    assert i < 2.44
+    # near the no-load speed 28 V / (K_b N_r) even a small forward current is refused
+    assert kbn * plant.truth(x).hub_rate_rad_s[0] > 0.5 * 28.0
+    fresh = Plant(p, ModelConfig(drive="current"))
+    fresh.step(fresh.initial_state(0.0), 0.5)
+    assert not fresh.compliance_limited[0]
+
+
+def test_current_loop_tracks_reference(link2: PlantParams) -> None:
+    plant = Plant(link2, ModelConfig(drive="current"))
+    x = plant.initial_state(0.0)
+    for _ in range(5):
+        x = plant.step(x, 1.0)
+    # PI loop: DC gain 1, only the back-EMF ramp leaves a small lag
+    assert plant.truth(x).armature_current_a[0] == pytest.approx(1.0, abs=5e-3)
+    assert plant.truth(x).hub_torque_nm[0] == pytest.approx(
+        50 * 0.0234 * plant.truth(x).armature_current_a[0], rel=1e-12
+    )
+    # P-only loop (current_loop_integral: false): DC gain K_c / (K_c + R_a) ~ 0.87 or less
+    p_only = dataclasses.replace(
+        link2, amplifier=dataclasses.replace(link2.amplifier, current_loop_integral=False)
+    )
+    plant_p = Plant(p_only, ModelConfig(drive="current"))
+    kc = plant_p.model.current_loop_kc
+    assert kc == pytest.approx(2 * np.pi * 1e4 * link2.motor.armature_inductance_h)
+    x = plant_p.initial_state(0.0)
+    x = plant_p.step(x, 1.0)
+    assert plant_p.truth(x).armature_current_a[0] < kc / (kc + link2.motor.armature_resistance_ohm)
+
+
+def test_bad_inputs(link2: PlantParams) -> None:
+    plant = Plant(link2, batch=2)
+    x = plant.initial_state(0.0)
+    with pytest.raises(PlantError, match="finite"):
+        plant.step(x, np.array([0.0, np.nan]))
+    with pytest.raises(PlantError, match="shape"):
+        plant.step(x[:1], np.zeros(2))
+    with pytest.raises(PlantError, match="limits"):
+        plant.initial_state(2.0)
+    with pytest.raises(PlantError, match="finite"):
+        Plant(link2).step(Plant(link2).initial_state(0.0), np.array([np.inf]))
+    with pytest.raises(ModelError, match="n_modes"):
+        ModelConfig(n_modes=0)
+
+
+def test_encoder_quantization(link2: PlantParams) -> None:
+    res = 2 * np.pi / 4096
+    theta = np.array([0.0, 0.5 * res, res, -0.5 * res, 0.5])
+    np.testing.assert_array_equal(encoder_counts(theta, link2.encoder), [0, 0, 1, -1, 325])
+    plant = Plant(link2, batch=5)
+    x = plant.initial_state(theta)
+    s = plant.sense(x)
+    np.testing.assert_array_equal(s.encoder_counts, [0, 0, 1, -1, 325])
+    np.testing.assert_allclose(s.encoder_angle_rad, s.encoder_counts * res)
+    assert res == pytest.approx(0.0015, abs=5e-5)  # the thesis' resolution
+
+
+def test_strain_gauge_calibration_is_exact_for_static_tip_load() -> None:
+    p = load_preset("link2")
+    cfg = ModelConfig(model="fem", n_elements=4, boundary="clamped", drive="torque")
+    plant = Plant(p, cfg)
+    beam = plant.model.beam
+    F = 0.05
+    x = np.zeros((1, plant.n_states))
+    x[0, 1 : beam.ndof] = np.linalg.solve(beam.K[1:, 1:], F * beam.tip_force_input[1:])
+    y_true = F * p.link.length_m**3 / (3 * p.link.EI)
+    assert plant.truth(x).tip_deflection_m[0] == pytest.approx(y_true, rel=1e-10)
+    # the pure chain without the ADC is exact
+    eps = surface_strain(beam.curvature_map(0.0) @ x[0, : beam.ndof], p.link.thickness_m)
+    v = bridge_voltage(eps, p.strain_gauge)
+    y = deflection_from_strain(
+        strain_from_bridge(v, p.strain_gauge), p.link.length_m, p.link.thickness_m
+    )
+    assert y == pytest.approx(y_true, rel=1e-10)
+    # through the ADC: within half an LSB of bridge voltage
+    lsb_m = deflection_from_strain(
+        strain_from_bridge(p.strain_gauge.adc_lsb_v, p.strain_gauge),
+        p.link.length_m,
+        p.link.thickness_m,
+    )
+    assert abs(plant.sense(x).tip_deflection_m[0] - y_true) <= 0.5 * lsb_m + 1e-15
+    # gauge away from the root: eq. 3.41 with L_b = L - x_g reads (L_b / L)^3 of the truth
+    x_g = 0.02
+    L_b = p.link.length_m - x_g
+    eps_g = surface_strain(beam.curvature_map(x_g) @ x[0, : beam.ndof], p.link.thickness_m)
+    y_g = deflection_from_strain(eps_g, L_b, p.link.thickness_m)
+    assert y_g / y_true == pytest.approx((L_b / p.link.length_m) ** 3, rel=1e-9)
+
+
+def test_adc_clips_and_quantizes(link2: PlantParams) -> None:
+    g = link2.strain_gauge
+    v = adc_quantize(np.array([0.0, 0.4 * g.adc_lsb_v, 0.6 * g.adc_lsb_v, 50.0, -50.0]), g)
+    np.testing.assert_allclose(v, [0.0, 0.0, g.adc_lsb_v, 10.0 - g.adc_lsb_v, -10.0])
+
+
+def test_seeded_noise_is_reproducible(link2: PlantParams) -> None:
+    a, b = Plant(link2, noise_seed=7, batch=2), Plant(link2, noise_seed=7, batch=2)
+    c = Plant(link2, batch=2)
+    x = a.initial_state(0.0)
+    ra = [a.sense(x).bridge_voltage_v for _ in range(20)]
+    rb = [b.sense(x).bridge_voltage_v for _ in range(20)]
+    np.testing.assert_array_equal(ra, rb)
+    assert np.std(ra) == pytest.approx(link2.strain_gauge.noise_std_v, rel=0.5)
+    np.testing.assert_array_equal(c.sense(x).bridge_voltage_v, [0.0, 0.0])
