@@ -36,6 +36,7 @@ __all__ = [
     "BridgeError",
     "BridgeListener",
     "TopicChannels",
+    "foxglove_layout",
     "from_foxglove_value",
     "parameter_name",
     "split_parameter_name",
@@ -341,3 +342,84 @@ def start_bridge_server(
         )
     except RuntimeError as exc:
         raise OSError(f"cannot start the Foxglove server on {host}:{port}: {exc}") from exc
+
+
+def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
+    """Return the Foxglove app layout of the arm (the content of ``config/foxglove_layout.json``).
+
+    Five Plot panels, the same signals and panels as ``flexlink plot``
+    (:data:`flexlink_record.plot.SIGNALS`, :data:`flexlink_record.plot.PANELS`), each series on
+    its message's ``header.stamp`` (the plant's clock: sim time in lockstep, so live and recorded
+    runs share one time axis), next to a Parameters panel (the nodes' parameters through the
+    bridge) and a diagnostics summary. The classic layout-file form (``configById`` + mosaic
+    ``layout``) that the Foxglove app's "Import from file..." (and Lichtblick) read.
+
+    Parameters
+    ----------
+    namespace : str
+        Namespace of the graph's topics.
+    """
+    from flexlink_record.plot import PANELS, SIGNALS  # noqa: PLC0415 (matplotlib-free import)
+
+    ns = namespace.rstrip("/")
+    colors = ("#4e98e2", "#f5774d", "#61cbff", "#b493ff")
+    config: dict[str, Any] = {}
+    plot_ids = []
+    for k, title in enumerate(PANELS):
+        panel_id = f"Plot!flexlink{k}"
+        plot_ids.append(panel_id)
+        paths = [
+            {
+                "value": f"{ns}/{s.topic}.{s.field}",
+                "enabled": True,
+                "timestampMethod": "headerStamp",
+                "label": s.label,
+                "color": colors[i % len(colors)],
+                **({"lineInterpolation": "step", "lineStyle": "dashed"} if s.step else {}),
+            }
+            for i, s in enumerate(x for x in SIGNALS if x.panel == k)
+        ]
+        config[panel_id] = {
+            "paths": paths,
+            "foxglovePanelTitle": title,
+            "showXAxisLabels": k == len(PANELS) - 1,
+            "showYAxisLabels": True,
+            "showLegend": True,
+            "legendDisplay": "floating",
+            "showPlotValuesInLegend": True,
+            "isSynced": True,
+            "xAxisVal": "timestamp",
+            "sidebarDimension": 240,
+        }
+    config["Parameters!flexlink"] = {"title": "node parameters"}
+    config["DiagnosticSummary!flexlink"] = {
+        "minLevel": 0, "pinnedIds": [], "hardwareIdFilter": "", "topicToRender": "/diagnostics",
+    }  # fmt: skip
+
+    def column(ids: list[str]) -> Any:
+        if len(ids) == 1:
+            return ids[0]
+        return {
+            "first": ids[0],
+            "second": column(ids[1:]),
+            "direction": "column",
+            "splitPercentage": round(100 / len(ids), 3),
+        }
+
+    return {
+        "configById": config,
+        "globalVariables": {},
+        "userNodes": {},
+        "playbackConfig": {"speed": 1},
+        "layout": {
+            "first": column(plot_ids),
+            "second": {
+                "first": "Parameters!flexlink",
+                "second": "DiagnosticSummary!flexlink",
+                "direction": "column",
+                "splitPercentage": 60,
+            },
+            "direction": "row",
+            "splitPercentage": 70,
+        },
+    }
