@@ -19,6 +19,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "plant = flexlink_sim.plant_node:main",
+            "amplifier = flexlink_sim.amplifier_node:main",
         ],
     },
 )

@@ -11,6 +11,7 @@ and refused with a reason.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
 import threading
@@ -18,14 +19,16 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -41,8 +44,11 @@ __all__ = [
     "COMMAND_QOS",
     "LATCHED_QOS",
     "SENSOR_QOS",
+    "NodeRuntime",
     "ParamSpec",
     "declare_parameters",
+    "diagnostic_status",
+    "percentiles_us",
     "run_nodes",
     "validate_parameters",
 ]
@@ -50,11 +56,13 @@ __all__ = [
 #: Sensor streams (REP 2003 sensor data): best effort, keep last 5, volatile.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
 
-#: Per-tick commands: best effort, keep last 1, volatile, so a late or dead publisher can never
-#: stall a subscriber with retransmissions or a backlog; only the newest command matters.
+#: Per-tick commands: best effort, keep last 4, volatile, so a late or dead publisher can never
+#: stall a subscriber with retransmissions or a backlog. Depth 4 (not 1): the lockstep plant keeps
+#: two ticks in flight, so two commands may wait in a queue at once; every message carries its
+#: tick, so a receiver always knows which is the newest.
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1,
+    depth=4,
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
 )
@@ -153,19 +161,92 @@ def validate_parameters(
     return SetParametersResult(successful=True)
 
 
+def diagnostic_status(
+    name: str,
+    level: int | bytes,
+    message: str,
+    values: dict[str, Any],
+    hardware_id: str = "flexlink",
+) -> DiagnosticStatus:
+    """Return a ``diagnostic_msgs/DiagnosticStatus`` with ``values`` as key/value strings.
+
+    ``level`` is ``DiagnosticStatus.OK``/``WARN``/``ERROR`` (bytes) or the same as an int.
+    """
+    return DiagnosticStatus(
+        level=level if isinstance(level, bytes) else bytes([level]),
+        name=name,
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+    )
+
+
+def percentiles_us(samples_s: Sequence[float] | np.ndarray) -> dict[str, float]:
+    """Return ``{"p50", "p99", "max", "n"}`` of ``samples_s`` [s] in microseconds (NaN ignored).
+
+    An empty sample gives NaN statistics and ``n = 0``.
+    """
+    arr = np.asarray(samples_s, dtype=float)
+    arr = arr[np.isfinite(arr)]
+    if arr.size == 0:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+    p50, p99 = np.percentile(arr, [50.0, 99.0])
+    return {
+        "p50": float(p50) * 1e6,
+        "p99": float(p99) * 1e6,
+        "max": float(arr.max()) * 1e6,
+        "n": int(arr.size),
+    }
+
+
+@dataclass
+class NodeRuntime:
+    """What :func:`run_nodes` hands to a node that runs blocking work (a plant's episode).
+
+    Attributes
+    ----------
+    executor : Executor
+        The executor that holds every node's topics, timers and parameter services; blocking work
+        spins it (``spin_once``) to process callbacks. Nobody else spins it meanwhile.
+    stop : threading.Event
+        Set on SIGINT/SIGTERM; blocking work must return promptly (within ~0.1 s) once it is set.
+    """
+
+    executor: Executor
+    stop: threading.Event
+
+
+def _make_executor(kind: str) -> Executor:
+    """Return the executor of the nodes' topics: ``events`` (default) or ``single``."""
+    if kind == "single":
+        return SingleThreadedExecutor()
+    from rclpy.experimental import EventsExecutor  # noqa: PLC0415 (experimental in Jazzy)
+
+    return EventsExecutor()
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     args: Sequence[str] | None = None,
     *,
     spin_period_s: float = 0.05,
     on_spin: Callable[[], None] | None = None,
+    executor_kind: str | None = None,
 ) -> int:
     """Run nodes on one executor until Ctrl-C, SIGTERM or ``rclpy`` shutdown; return an exit code.
 
     The shape of every flexlink ``main()``: init, build the nodes, spin, and on the way out destroy
     the nodes and shut down, whatever happened. SIGINT and SIGTERM set a flag that the spin loop
     checks (``spin_once`` with a timeout), so shutdown takes at most ``spin_period_s`` even for
-    executors that ignore signals. ``on_spin`` runs between spins (e.g. a node's deadline loop).
+    executors that ignore signals. ``on_spin`` runs between spins.
+
+    Two executors: every node's topics, timers and parameter services run on an ``EventsExecutor``
+    (about half the CPU of ``SingleThreadedExecutor``; ``FLEXLINK_EXECUTOR=single`` or
+    ``executor_kind="single"`` selects the latter). A node may also expose ``side_nodes`` (a list
+    of helper nodes whose services block, e.g. the plant's ``run_episode``, which the
+    ``EventsExecutor`` cannot defer): those run on a ``SingleThreadedExecutor`` spun in the same
+    thread, and a node with ``bind_runtime(runtime)`` gets a :class:`NodeRuntime` so its blocking
+    callbacks can spin the first executor themselves.
     """
     rclpy.init(
         args=list(args) if args is not None else None,
@@ -177,16 +258,30 @@ def run_nodes(
         stop.set()
 
     previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    executor = SingleThreadedExecutor()
+    kind = executor_kind or os.environ.get("FLEXLINK_EXECUTOR", "events")
+    executor = _make_executor(kind)
+    side_executor = SingleThreadedExecutor()
     nodes: list[Node] = []
+    side_nodes: list[Node] = []
     code = 0
     try:
         for factory in factories:
             node = factory()
             nodes.append(node)
             executor.add_node(node)
+            for side in getattr(node, "side_nodes", ()):
+                side_nodes.append(side)
+                side_executor.add_node(side)
+        runtime = NodeRuntime(executor=executor, stop=stop)
+        for node in nodes:
+            bind = getattr(node, "bind_runtime", None)
+            if bind is not None:
+                bind(runtime)
+        period = spin_period_s / 2 if side_nodes else spin_period_s
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=spin_period_s)
+            executor.spin_once(timeout_sec=period)
+            if side_nodes and not stop.is_set():
+                side_executor.spin_once(timeout_sec=period)
             if on_spin is not None:
                 on_spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -198,7 +293,11 @@ def run_nodes(
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()
+        for side in side_nodes:
+            side_executor.remove_node(side)
+            side.destroy_node()
         executor.shutdown(timeout_sec=0.5)
+        side_executor.shutdown(timeout_sec=0.5)
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -7,6 +7,7 @@ listing its module name here.
 COMMANDS: list[str] = [
     "modes",
     "simulate",
+    "up",
     "tune",
     "plot",
     "bag",

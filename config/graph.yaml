@@ -1,0 +1,43 @@
+# Node parameters of the 1 kHz graph (ROS 2 parameter-file form, values only).
+# The schemas (units, ranges, read-only flags) are declared once in the nodes:
+#   flexlink_sim.plant_node.PLANT_PARAMS, flexlink_sim.amplifier_node.AMPLIFIER_PARAMS,
+#   flexlink_control.controller_node.CONTROLLER_PARAMS; tests/nodes/test_config.py checks that
+#   every key here exists there and is in range.
+# `flexlink up` and sim.launch.py load this file, then a gains file (config/gains/*.yaml), then
+# their own overrides (mode, model, preset, use_sim_time).
+/flexlink/plant:
+  ros__parameters:
+    preset: link1              # config/link1.yaml
+    model: amm                 # amm | fem
+    n_modes: 2                 # thesis: 2 assumed modes
+    n_elements: 1              # thesis: 1 finite element
+    drive: current             # motor_drive carries i_ref [A] (linear current amplifier)
+    sample_rate_hz: 1000.0     # thesis: 1 kHz (1 ms sample time)
+    mode: realtime             # realtime | lockstep (flexlink up --mode)
+    noise_seed: 0              # seeded strain-gauge noise; -1 = noise-free sensors
+    spin_margin_s: 0.00025
+    start_delay_s: 0.005
+    drive_timeout_s: 0.05
+    setpoint_settle_s: 0.05
+    match_timeout_s: 5.0
+    lockstep_pipeline: 2
+    lockstep_resend_s: 0.02
+    lockstep_stall_s: 5.0
+    late_threshold_s: 0.0005
+    diagnostics_period_s: 1.0
+/flexlink/amplifier:
+  ros__parameters:
+    preset: link1
+    mode: current              # must match the plant's drive
+    sample_rate_hz: 1000.0
+    watchdog_timeout_s: 0.01   # issue 4: 10 ms
+    command_limit_v: 10.0      # Q8 DAC range +-10 V
+    start_enabled: true
+    diagnostics_period_s: 1.0
+/flexlink/controller:
+  ros__parameters:
+    theta_d: 0.0
+    derivative_cutoff_hz: 50.0 # ASSUMED: the thesis gives no cut-off for its derivative filters
+    output_limit_v: 10.0       # Q8 DAC range +-10 V
+    sample_rate_hz: 1000.0
+    diagnostics_period_s: 1.0

@@ -1,0 +1,318 @@
+r"""Start the 1 kHz node graph (plant, amplifier, controller, recorder) and run one episode.
+
+One process per node (installed console scripts, like ``ros2 run``), or all nodes in one process
+with --composed. The graph's parameters come from config/graph.yaml, a gains file and the flags
+below. Then, unless --forever: wait for the graph, reset the plant to --initial, run a step to
+--setpoint for --duration seconds, print the result (--report: step metrics) and shut everything
+down (SIGINT, SIGTERM after 2 s, SIGKILL after 4 s). With --forever the graph stays up for other
+clients (the tuner's graph backend, ros2 service call) until Ctrl-C.
+
+Example:  flexlink up --mode lockstep --duration 2 --setpoint 0.5 \\
+              --gains config/gains/thesis_ga.yaml --report
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from flexlink_bringup.graph import (
+    GraphOptions,
+    graph_processes,
+    make_run_dir,
+    params_files,
+    params_for,
+    write_overrides,
+)
+from flexlink_bringup.launcher import Launcher, LaunchError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the flags of ``flexlink up``."""
+    parser.add_argument(
+        "--mode",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="realtime: 1 kHz wall-clock deadlines; lockstep: tick by tick on "
+        "sim time, as fast as the graph allows (default: realtime)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=2.0, metavar="S", help="episode length [s] (default 2)"
+    )
+    parser.add_argument(
+        "--setpoint",
+        type=float,
+        default=0.5,
+        metavar="RAD",
+        help="theta_d of the step [rad] (default 0.5)",
+    )
+    parser.add_argument(
+        "--initial",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="initial hub angle [rad] (default 0)",
+    )
+    parser.add_argument(
+        "--gains",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="ROS parameter file with kp, kd, kf (e.g. config/gains/thesis_ga.yaml)",
+    )
+    parser.add_argument("--preset", default=None, help="physical preset (link1, link2 or a path)")
+    parser.add_argument("--model", choices=("amm", "fem"), default=None, help="beam model")
+    parser.add_argument(
+        "--plant",
+        choices=("sim", "driver"),
+        default="sim",
+        help="sim: flexlink_sim plant; driver: flexlink_hardware driver",
+    )
+    parser.add_argument(
+        "--composed", action="store_true", help="all graph nodes in one process on one executor"
+    )
+    parser.add_argument(
+        "--no-record", dest="record", action="store_false", help="do not start the recorder"
+    )
+    parser.add_argument(
+        "--runs-dir",
+        type=Path,
+        default=Path("runs"),
+        help="where run directories (bag, parameters) go (default runs/)",
+    )
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="also start the Foxglove bridge (flexlink_record foxglove_bridge)",
+    )
+    parser.add_argument(
+        "--report", action="store_true", help="print the step metrics (Table 4.1) of the episode"
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS_DOMAIN_ID for the graph (default: the environment's)",
+    )
+    parser.add_argument(
+        "--forever",
+        "--no-episode",
+        dest="forever",
+        action="store_true",
+        help="keep the graph up for other clients, run no episode",
+    )
+    parser.add_argument(
+        "--startup-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="how long to wait for the graph to come up (default 60)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="hide the nodes' log output")
+
+
+def _scenario(args: argparse.Namespace) -> str:
+    gains = args.gains.stem if args.gains is not None else "default-gains"
+    parts = [args.mode, f"step{args.setpoint:g}", gains]
+    if args.composed:
+        parts.append("composed")
+    if args.forever:
+        parts = [args.mode, "forever"]
+    return "_".join(parts)
+
+
+class _TerminatedError(Exception):
+    """SIGTERM arrived: unwind (the launcher stops the children on the way out)."""
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise _TerminatedError()
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``flexlink up``; return the exit code (0: episode ran and succeeded)."""
+    if not math.isfinite(args.duration) or args.duration <= 0:
+        raise ValueError(f"--duration {args.duration!r} must be a finite number > 0")
+    for name in ("setpoint", "initial"):
+        value = getattr(args, name)
+        if not math.isfinite(value):
+            raise ValueError(f"--{name} {value!r} is not a finite number")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise ValueError(f"--domain-id {args.domain_id} is not in 0..232")
+    scenario = _scenario(args)
+    run_dir = make_run_dir(args.runs_dir, scenario)
+    opts = GraphOptions(
+        mode=args.mode,
+        plant=args.plant,
+        composed=args.composed,
+        record=args.record,
+        view=args.view,
+        gains=args.gains,
+        preset=args.preset,
+        model=args.model,
+        run_dir=run_dir.resolve() if args.record else None,
+        scenario=scenario,
+    )
+    opts.validate()
+    if args.record:
+        run_dir.mkdir(parents=True)
+        params_dir = run_dir
+    else:
+        params_dir = Path(tempfile.mkdtemp(prefix="flexlink-up-"))
+    overrides = write_overrides(opts, params_dir / "overrides.yaml")
+    files = params_files(opts, overrides)
+    env = dict(os.environ)
+    if args.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+    specs = graph_processes(opts, files)
+    out = subprocess_devnull() if args.quiet else None
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        with Launcher(specs, env=env, log=_log, stdout=out, stderr=out) as launcher:
+            if args.forever:
+                _log("graph up; Ctrl-C to stop")
+                while not launcher.exited():
+                    time.sleep(0.2)
+                _log(f"a node exited: {launcher.exited()}")
+                return 1
+            return _episode(args, launcher, files, run_dir if args.record else None)
+    except _TerminatedError:
+        _log("SIGTERM: graph stopped")
+        return 143
+    except KeyboardInterrupt:
+        _log("interrupted: graph stopped")
+        return 130
+    except LaunchError as exc:
+        raise OSError(str(exc)) from exc
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def subprocess_devnull() -> int:
+    """Return the ``subprocess.DEVNULL`` marker (children's output discarded)."""
+    import subprocess  # noqa: PLC0415
+
+    return subprocess.DEVNULL
+
+
+def _log(line: str) -> None:
+    print(f"[flexlink up] {line}", file=sys.stderr, flush=True)
+
+
+def _episode(
+    args: argparse.Namespace, launcher: Launcher, files: list[Path], run_dir: Path | None
+) -> int:
+    from flexlink_bringup.episode import (  # noqa: PLC0415
+        EpisodeClient,
+        EpisodeError,
+        init_context,
+        make_executor,
+    )
+
+    context = init_context(domain_id=args.domain_id)
+    client = EpisodeClient(context=context)
+    executor = make_executor(context)
+    executor.add_node(client)
+    try:
+        deadline = time.monotonic() + args.startup_timeout
+        while True:
+            dead = launcher.exited()
+            if dead:
+                raise ChildProcessError(
+                    f"a node exited during start-up (return codes {dead}); see its message above"
+                )
+            try:
+                client.wait_for_graph(executor, timeout_s=1.0)
+                break
+            except EpisodeError:
+                if time.monotonic() > deadline:
+                    raise
+        gains = params_for(files, "controller")
+        _log(
+            f"graph up; gains kp={gains.get('kp')} kd={gains.get('kd')} kf={gains.get('kf')}; "
+            f"{args.mode} step {args.initial} -> {args.setpoint} rad for {args.duration} s"
+        )
+
+        def _check() -> None:
+            dead = launcher.exited()
+            if dead:
+                raise ChildProcessError(f"a node exited during the episode (return codes {dead})")
+
+        result = client.episode(
+            executor,
+            setpoint_rad=args.setpoint,
+            duration_s=args.duration,
+            initial_hub_angle_rad=args.initial,
+            check=_check,
+        )
+    except EpisodeError as exc:
+        raise TimeoutError(str(exc)) from exc
+    finally:
+        executor.remove_node(client)
+        client.destroy_node()
+        executor.shutdown(timeout_sec=0.5)
+        context.try_shutdown()
+    stats = result.stats
+    print(f"episode: {'ok' if result.success else 'FAILED: ' + str(stats.get('reason'))}")
+    print(
+        f"  ticks {result.ticks}, late ticks {result.late_ticks}, wall time "
+        f"{result.wall_time_s:.3f} s ({stats.get('speed_x_realtime', math.nan):.2f}x real time)"
+    )
+    for key, label in (
+        ("lateness_us", "tick wake-up lateness"),
+        ("loop_latency_us", "sensor-to-drive latency"),
+    ):
+        s: dict[str, Any] = stats.get(key, {})
+        if s.get("n"):
+            print(f"  {label}: p50 {s['p50']:.0f} us, p99 {s['p99']:.0f} us, max {s['max']:.0f} us")
+    if result.faults:
+        print(f"  amplifier faults: {'; '.join(result.faults)}")
+    print(f"  ground truth received: {result.tick.size} of {result.ticks} ticks")
+    if args.report:
+        _report(result)
+    if run_dir is not None:
+        if "recorder" in launcher.skipped:
+            print(f"  parameters: {run_dir} (no bag: the recorder is not installed)")
+        else:
+            print(f"  bag: {run_dir / 'bag'}; parameters: {run_dir}")
+    return 0 if result.success else 1
+
+
+def _report(result: Any) -> None:
+    try:
+        from flexlink_tuning.metrics import step_metrics  # noqa: PLC0415
+    except ImportError:
+        print("  step metrics: skipped (flexlink_tuning.metrics is not installed)")
+        return
+    if result.tick.size < 10 or not math.isfinite(result.tip_target_m):
+        print("  step metrics: skipped (too few ground-truth samples or no setpoint seen)")
+        return
+    rows = [
+        ("tip position p(L,t) [m]", result.tip_position_m, result.tip_target_m),
+        ("hub angle theta [rad]", result.hub_angle_rad, result.setpoint_rad),
+    ]
+    print("  step metrics (Table 4.1; 2 % band):")
+    print(
+        f"    {'signal':26s} {'rise s':>8s} {'settle s':>9s} {'overshoot %':>12s} "
+        f"{'final':>10s} {'target':>9s} {'ss error':>10s}"
+    )
+    for label, signal_, target in rows:
+        try:
+            m = step_metrics(result.time_s, signal_, target)
+        except ValueError as exc:
+            print(f"    {label:26s} not computable: {exc}")
+            continue
+        print(
+            f"    {label:26s} {m.rise_time_s:8.3f} {m.settling_time_s:9.3f} "
+            f"{m.overshoot_pct:12.2f} {m.final_value:10.5f} {m.target:9.5f} "
+            f"{m.steady_state_error:10.2e}"
+        )

@@ -1,0 +1,385 @@
+"""The client side of an episode: wait for the graph, reset and run the plant, collect the result.
+
+Used by ``flexlink up``, the node tests and ``bench/graph.py``. One :class:`EpisodeClient` node
+(``/flexlink/episode_client`` by default) on its own ``EventsExecutor``; it subscribes to
+``ground_truth`` (tick, hub angle, tip position) and ``setpoint`` so that the step metrics can be
+computed from what the graph published, and to ``motor_drive`` to see faults.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from rclpy.task import Future
+from std_srvs.srv import SetBool
+
+from flexlink_msgs.msg import MotorDrive, PlantGroundTruth, Setpoint
+from flexlink_msgs.srv import ResetEpisode, RunEpisode
+
+__all__ = ["EpisodeClient", "EpisodeError", "EpisodeResult"]
+
+_GT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+_LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+class EpisodeError(RuntimeError):
+    """The graph did not come up, a service failed or timed out (says which)."""
+
+
+@dataclass
+class EpisodeResult:
+    """One episode as the client saw it.
+
+    Attributes
+    ----------
+    success : bool
+        The plant's ``run_episode`` answer.
+    message : str
+        The plant's message (a JSON object, see docs/graph.md).
+    stats : dict
+        ``message`` parsed (empty when not JSON).
+    ticks, late_ticks : int
+        From the response.
+    wall_time_s : float
+        From the response [s].
+    tick : ndarray, shape (n,)
+        Tick index of every ``ground_truth`` sample received, sorted, unique.
+    time_s : ndarray, shape (n,)
+        ``tick * dt`` [s].
+    hub_angle_rad, tip_position_m, tip_deflection_m : ndarray, shape (n,)
+        Ground truth at those ticks [rad, m, m].
+    setpoint_rad, tip_target_m : float
+        From the plant's ``setpoint`` message [rad, m].
+    faults : list of str
+        Distinct ``motor_drive`` fault reasons seen.
+    """
+
+    success: bool
+    message: str
+    stats: dict[str, Any]
+    ticks: int
+    late_ticks: int
+    wall_time_s: float
+    tick: np.ndarray
+    time_s: np.ndarray
+    hub_angle_rad: np.ndarray
+    tip_position_m: np.ndarray
+    tip_deflection_m: np.ndarray
+    setpoint_rad: float
+    tip_target_m: float
+    faults: list[str] = field(default_factory=list)
+
+
+class EpisodeClient(Node):
+    """A node that drives episodes on the plant's services and collects ``ground_truth``."""
+
+    def __init__(
+        self,
+        *,
+        namespace: str = "/flexlink",
+        name: str = "episode_client",
+        context: Context | None = None,
+        plant_prefix: str | None = None,
+    ) -> None:
+        super().__init__(name, namespace=namespace, context=context)
+        ns = namespace.rstrip("/")
+        self.topic = {
+            t: f"{ns}/{t}"
+            for t in (
+                "encoder",
+                "strain_gauge",
+                "motor_voltage",
+                "motor_drive",
+                "ground_truth",
+                "setpoint",
+            )
+        }
+        prefix = plant_prefix or f"{ns}/plant"
+        self._controller_params = AsyncParameterClient(self, f"{ns}/controller")
+        self._enable = self.create_client(SetBool, f"{ns}/amplifier/enable")
+        self._reset = self.create_client(ResetEpisode, f"{prefix}/reset_episode")
+        self._run = self.create_client(RunEpisode, f"{prefix}/run_episode")
+        self._rows: list[tuple[int, float, float, float]] = []
+        self._collect = False
+        self.setpoint: Setpoint | None = None
+        self.faults: list[str] = []
+        self.create_subscription(
+            PlantGroundTruth, self.topic["ground_truth"], self._on_truth, _GT_QOS
+        )
+        self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, _LATCHED)
+        self.create_subscription(
+            MotorDrive, self.topic["motor_drive"], self._on_drive, qos_profile_sensor_data
+        )
+
+    def _on_truth(self, msg: PlantGroundTruth) -> None:
+        if self._collect:
+            self._rows.append(
+                (int(msg.tick), msg.hub_angle_rad, msg.tip_position_m, msg.tip_deflection_m)
+            )
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        self.setpoint = msg
+
+    def _on_drive(self, msg: MotorDrive) -> None:
+        if msg.fault and msg.fault_reason not in self.faults:
+            self.faults.append(msg.fault_reason)
+
+    # ------------------------------------------------------------------ waiting
+    def wait_for_graph(
+        self, executor: Executor, timeout_s: float = 30.0, need_controller: bool = True
+    ) -> None:
+        """Spin until the plant's services exist and every per-tick topic has both ends.
+
+        Raises
+        ------
+        EpisodeError
+            After ``timeout_s`` [s], naming what is missing.
+        """
+        deadline = time.monotonic() + timeout_s
+        missing: list[str] = []
+        while time.monotonic() < deadline:
+            missing = []
+            if not self._reset.service_is_ready():
+                missing.append(self._reset.srv_name)
+            if not self._run.service_is_ready():
+                missing.append(self._run.srv_name)
+            ends = [("encoder", 1, 1), ("strain_gauge", 1, 1), ("motor_drive", 1, 1)]
+            if need_controller:
+                ends.append(("motor_voltage", 1, 1))
+            for topic, pubs, subs in ends:
+                name = self.topic[topic]
+                if self.count_publishers(name) < pubs:
+                    missing.append(f"a publisher of {name}")
+                # our own motor_drive subscription counts: ask for one more
+                extra = 1 if topic == "motor_drive" else 0
+                if self.count_subscribers(name) < subs + extra:
+                    missing.append(f"a subscriber of {name}")
+            if self.count_publishers(self.topic["ground_truth"]) < 1:
+                missing.append(f"a publisher of {self.topic['ground_truth']}")
+            if not missing:
+                return
+            executor.spin_once(timeout_sec=0.05)
+        raise EpisodeError(f"graph not up after {timeout_s:.0f} s: missing {', '.join(missing)}")
+
+    def _call(
+        self,
+        executor: Executor,
+        future: Future,
+        what: str,
+        timeout_s: float,
+        check: Callable[[], None] | None = None,
+    ) -> Any:
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise EpisodeError(f"{what}: no answer within {timeout_s:.0f} s")
+            if check is not None:
+                check()  # e.g. raise when a node process died
+            executor.spin_once(timeout_sec=0.05)
+        result = future.result()
+        if result is None:
+            raise EpisodeError(f"{what}: the call failed ({future.exception()!r})")
+        return result
+
+    # ------------------------------------------------------------------ episode
+    def reset(
+        self,
+        executor: Executor,
+        *,
+        setpoint_rad: float,
+        duration_s: float,
+        initial_hub_angle_rad: float = 0.0,
+        timeout_s: float = 10.0,
+    ) -> str:
+        """Call ``reset_episode``; return its message.
+
+        Raises
+        ------
+        EpisodeError
+            When the plant refuses (its message says why) or does not answer.
+        """
+        req = ResetEpisode.Request(
+            initial_hub_angle_rad=float(initial_hub_angle_rad),
+            setpoint_rad=float(setpoint_rad),
+            duration_s=float(duration_s),
+        )
+        resp = self._call(executor, self._reset.call_async(req), "reset_episode", timeout_s)
+        if not resp.success:
+            raise EpisodeError(f"reset_episode refused: {resp.message}")
+        return str(resp.message)
+
+    def set_controller(self, executor: Executor, timeout_s: float = 10.0, **values: float) -> None:
+        """Set controller parameters (``theta_d``, ``kp``, ``kd``, ``kf``) and wait for the answer.
+
+        Done before each episode so that tick 0 already uses them: the latched ``setpoint``
+        topic alone could reach the controller after the first readings.
+
+        Raises
+        ------
+        EpisodeError
+            When the controller refuses a value (its reason) or does not answer.
+        """
+        if not self._controller_params.wait_for_services(timeout_sec=timeout_s):
+            raise EpisodeError("the controller's parameter services are not available")
+        params = [Parameter(k, Parameter.Type.DOUBLE, float(v)) for k, v in values.items()]
+        resp = self._call(
+            executor,
+            self._controller_params.set_parameters(params),
+            "controller set_parameters",
+            timeout_s,
+        )
+        for param, result in zip(params, resp.results, strict=True):
+            if not result.successful:
+                raise EpisodeError(
+                    f"controller refused {param.name}={param.value}: {result.reason}"
+                )
+
+    def enable_amplifier(
+        self, executor: Executor, enable: bool = True, timeout_s: float = 10.0
+    ) -> str:
+        """Call ``<ns>/amplifier/enable`` (clears a latched watchdog fault); return its message.
+
+        Raises
+        ------
+        EpisodeError
+            When the service does not answer.
+        """
+        if not self._enable.wait_for_service(timeout_sec=timeout_s):
+            raise EpisodeError(f"{self._enable.srv_name} is not available")
+        resp = self._call(
+            executor,
+            self._enable.call_async(SetBool.Request(data=enable)),
+            "amplifier enable",
+            timeout_s,
+        )
+        return str(resp.message)
+
+    def episode(
+        self,
+        executor: Executor,
+        *,
+        setpoint_rad: float,
+        duration_s: float,
+        initial_hub_angle_rad: float = 0.0,
+        enable: bool = True,
+        check: Callable[[], None] | None = None,
+    ) -> EpisodeResult:
+        """Reset, set the controller's ``theta_d``, (re-)enable the amplifier, run (:meth:`run`)."""
+        self.reset(
+            executor,
+            setpoint_rad=setpoint_rad,
+            duration_s=duration_s,
+            initial_hub_angle_rad=initial_hub_angle_rad,
+        )
+        self.set_controller(executor, theta_d=setpoint_rad)
+        if enable:
+            self.enable_amplifier(executor)
+        return self.run(executor, duration_s=duration_s, check=check)
+
+    def run(
+        self,
+        executor: Executor,
+        *,
+        duration_s: float = 0.0,
+        timeout_s: float | None = None,
+        drain_s: float = 0.3,
+        check: Callable[[], None] | None = None,
+    ) -> EpisodeResult:
+        """Call ``run_episode``, collect ``ground_truth`` meanwhile and return the result.
+
+        ``timeout_s`` defaults to 60 s plus 20 times the duration (a slow lockstep graph).
+        """
+        self._rows = []
+        self.faults = []
+        self._collect = True
+        limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * max(duration_s, 1.0)
+        try:
+            resp = self._call(
+                executor,
+                self._run.call_async(RunEpisode.Request(duration_s=float(duration_s))),
+                "run_episode",
+                limit,
+                check,
+            )
+            end = time.monotonic() + drain_s  # late ground_truth samples still in flight
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
+        finally:
+            self._collect = False
+        try:
+            stats = json.loads(resp.message)
+            if not isinstance(stats, dict):
+                stats = {}
+        except ValueError:
+            stats = {}
+        rows = sorted(set(self._rows))
+        seen: dict[int, tuple[int, float, float, float]] = {}
+        for row in rows:
+            seen.setdefault(row[0], row)
+        arr = np.array(list(seen.values()), dtype=float).reshape(-1, 4)
+        dt = float(stats.get("dt_s", 1e-3))
+        sp = self.setpoint
+        return EpisodeResult(
+            success=bool(resp.success),
+            message=str(resp.message),
+            stats=stats,
+            ticks=int(resp.ticks),
+            late_ticks=int(resp.late_ticks),
+            wall_time_s=float(resp.wall_time_s),
+            tick=arr[:, 0].astype(np.int64),
+            time_s=arr[:, 0] * dt,
+            hub_angle_rad=arr[:, 1],
+            tip_position_m=arr[:, 2],
+            tip_deflection_m=arr[:, 3],
+            setpoint_rad=float(sp.hub_angle_rad) if sp is not None else math.nan,
+            tip_target_m=float(sp.tip_position_m) if sp is not None else math.nan,
+            faults=list(self.faults),
+        )
+
+
+def make_executor(context: Context | None = None) -> Executor:
+    """Return an ``EventsExecutor`` for a client (cheap at 1 kHz of ``ground_truth``)."""
+    from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+
+    return EventsExecutor(context=context) if context is not None else EventsExecutor()
+
+
+def init_context(args: list[str] | None = None, domain_id: int | None = None) -> Context:
+    """Return a fresh initialised rclpy context (optionally on ``domain_id``)."""
+    context = Context()
+    kwargs: dict[str, Any] = {"context": context, "args": args}
+    if domain_id is not None:
+        kwargs["domain_id"] = domain_id
+    from rclpy.signals import SignalHandlerOptions  # noqa: PLC0415
+
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO, **kwargs)
+    return context

@@ -1,0 +1,295 @@
+"""The 1 kHz node graph as data: which processes, which parameter files, which run directory.
+
+``flexlink up``, the launch file ``sim.launch.py``, the node tests and ``bench/graph.py`` build the
+graph from the same :class:`GraphOptions` and the same YAML: ``config/graph.yaml`` (node
+parameters, values only), a gains file (``config/gains/*.yaml``) and a small generated overrides
+file for what the command line sets (mode, model, preset, sim time). Later ``--params-file``
+arguments override earlier ones, as in ROS. This module does not import rclpy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from flexlink_bringup.launcher import ProcessSpec
+
+__all__ = [
+    "NAMESPACE",
+    "GraphOptions",
+    "config_path",
+    "graph_processes",
+    "load_params_file",
+    "make_run_dir",
+    "ros_args",
+    "write_overrides",
+]
+
+#: Namespace of every flexlink node (docs/plant-interface.md).
+NAMESPACE = "/flexlink"
+
+#: ``--plant`` choices: the executable that offers the plant interface.
+PLANTS: dict[str, tuple[str, str]] = {
+    "sim": ("flexlink_sim", "plant"),
+    "driver": ("flexlink_hardware", "driver"),
+}
+
+
+@dataclass
+class GraphOptions:
+    """What the command line (or a test) chooses about the graph.
+
+    Attributes
+    ----------
+    mode : str
+        ``realtime`` (wall-clock 1 kHz deadlines) or ``lockstep`` (tick by tick, sim time).
+    plant : str
+        ``sim`` (``flexlink_sim plant``) or ``driver`` (``flexlink_hardware driver``).
+    composed : bool
+        All graph nodes in one process on one executor instead of one process per node.
+    record, view : bool
+        Also start ``flexlink_record recorder`` / ``flexlink_record foxglove_bridge``.
+    gains : Path or None
+        A ROS parameter file with the controller's ``kp``, ``kd``, ``kf``.
+    preset, model : str or None
+        Plant parameter overrides (None keeps ``config/graph.yaml``'s value).
+    params : dict
+        Further overrides, ``{node_name: {param: value}}`` (node names without namespace).
+    run_dir : Path or None
+        The run directory (``--runs-dir``/<time>_<scenario>); the recorder writes its bag into
+        ``run_dir/bag``.
+    scenario : str
+        Scenario name for the recorder's metadata.
+    """
+
+    mode: str = "realtime"
+    plant: str = "sim"
+    composed: bool = False
+    record: bool = True
+    view: bool = False
+    gains: Path | None = None
+    preset: str | None = None
+    model: str | None = None
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    run_dir: Path | None = None
+    scenario: str = "run"
+    graph_file: Path | None = None
+
+    def validate(self) -> None:
+        """Raise ValueError naming the bad option."""
+        if self.mode not in ("realtime", "lockstep"):
+            raise ValueError(f"mode {self.mode!r} is not one of realtime, lockstep")
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant {self.plant!r} is not one of {', '.join(PLANTS)}")
+        if self.model is not None and self.model not in ("amm", "fem"):
+            raise ValueError(f"model {self.model!r} is not one of amm, fem")
+        if self.gains is not None and not Path(self.gains).is_file():
+            raise ValueError(f"gains file {str(self.gains)!r} does not exist")
+        if self.graph_file is not None and not Path(self.graph_file).is_file():
+            raise ValueError(f"graph file {str(self.graph_file)!r} does not exist")
+
+
+def config_path(relative: str) -> Path:
+    """Return a file of the project's ``config/`` directory, e.g. ``graph.yaml``.
+
+    Looks in ``$FLEXLINK_CONFIG_DIR``, then the installed share directory of
+    ``flexlink_bringup`` (where ``colcon build`` puts ``config/``), then the source tree.
+
+    Raises
+    ------
+    FileNotFoundError
+        Naming every place looked in.
+    """
+    candidates: list[Path] = []
+    env = os.environ.get("FLEXLINK_CONFIG_DIR")
+    if env:
+        candidates.append(Path(env) / relative)
+    try:
+        from ament_index_python.packages import (  # noqa: PLC0415
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+
+        try:
+            candidates.append(
+                Path(get_package_share_directory("flexlink_bringup")) / "config" / relative
+            )
+        except (PackageNotFoundError, ValueError):
+            pass
+    except ImportError:
+        pass
+    candidates.append(Path(__file__).resolve().parents[1] / "config" / relative)
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise FileNotFoundError(
+        f"config file {relative!r} not found in: {', '.join(str(c) for c in candidates)}"
+    )
+
+
+def load_params_file(path: Path) -> dict[str, dict[str, Any]]:
+    """Read a ROS parameter file into ``{node_key: {param: value}}``.
+
+    Raises
+    ------
+    ValueError
+        When the file is not of the ``<node>: {ros__parameters: {...}}`` form.
+    """
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise OSError(f"cannot read parameter file {str(path)!r}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"parameter file {str(path)!r} is not a mapping of node names")
+    out: dict[str, dict[str, Any]] = {}
+    for node_key, body in data.items():
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
+            raise ValueError(
+                f"parameter file {str(path)!r}: entry {node_key!r} has no ros__parameters mapping"
+            )
+        out[str(node_key)] = dict(body["ros__parameters"])
+    return out
+
+
+def params_for(files: list[Path], node: str, namespace: str = NAMESPACE) -> dict[str, Any]:
+    """Merge the parameters that ``files`` give node ``namespace/node`` (``/**`` and wildcards).
+
+    Later files win, as with repeated ``--params-file``. Used to read, e.g., the gains the
+    controller will get, without starting it.
+    """
+    fqn = f"{namespace.rstrip('/')}/{node}"
+    merged: dict[str, Any] = {}
+    for path in files:
+        for key, values in load_params_file(path).items():
+            if _key_matches(key, fqn):
+                merged.update(values)
+    return merged
+
+
+def _key_matches(key: str, fqn: str) -> bool:
+    """Whether the parameter-file node key ``key`` applies to node ``fqn`` (ROS wildcard rules)."""
+    if not key.startswith("/"):
+        key = "/" + key
+    pattern = (
+        re.escape(key).replace(r"/\*\*", "(/.*)?").replace(r"\*\*", ".*").replace(r"\*", "[^/]*")
+    )
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def write_overrides(opts: GraphOptions, path: Path) -> Path:
+    """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
+
+    Sets the plant's ``mode`` (and ``preset``/``model`` when given) and ``use_sim_time`` of the
+    controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``).
+    """
+    sim_time = opts.mode == "lockstep"
+    plant: dict[str, Any] = {"mode": opts.mode}
+    if opts.preset is not None:
+        plant["preset"] = opts.preset
+    if opts.model is not None:
+        plant["model"] = opts.model
+    body: dict[str, dict[str, Any]] = {
+        "plant": plant,
+        "controller": {"use_sim_time": sim_time},
+        "amplifier": {"use_sim_time": sim_time},
+    }
+    for node, values in opts.params.items():
+        body.setdefault(node, {}).update(values)
+    doc = {f"{NAMESPACE}/{node}": {"ros__parameters": values} for node, values in body.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        "# generated by flexlink up: overrides of config/graph.yaml for this run\n"
+        + yaml.safe_dump(doc, sort_keys=True)
+    )
+    return path
+
+
+def params_files(opts: GraphOptions, overrides: Path) -> list[Path]:
+    """Return the parameter files of a run in override order: graph, gains, overrides."""
+    files = [Path(opts.graph_file) if opts.graph_file else config_path("graph.yaml")]
+    if opts.gains is not None:
+        files.append(Path(opts.gains))
+    files.append(overrides)
+    return files
+
+
+def ros_args(files: list[Path], namespace: str = NAMESPACE, *extra: str) -> tuple[str, ...]:
+    """Return ``--ros-args -r __ns:=<ns> --params-file f1 --params-file f2 ...``."""
+    args: list[str] = ["--ros-args", "-r", f"__ns:={namespace}"]
+    for f in files:
+        args += ["--params-file", str(f)]
+    args += list(extra)
+    return tuple(args)
+
+
+def make_run_dir(runs_dir: Path, scenario: str, now: float | None = None) -> Path:
+    """Return a new ``runs_dir/<UTC time>_<scenario>`` path (not created; never an existing one)."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime(now if now is not None else time.time()))
+    safe = re.sub(r"[^A-Za-z0-9_.+-]+", "-", scenario).strip("-") or "run"
+    base = Path(runs_dir) / f"{stamp}_{safe}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def graph_processes(
+    opts: GraphOptions,
+    files: list[Path],
+    env: Mapping[str, str] | None = None,
+) -> list[ProcessSpec]:
+    """Return the graph's processes: plant, amplifier, controller (or one composed process), ...
+
+    ... then the optional recorder and viewer. Adding a process to the graph is one entry here.
+    """
+    opts.validate()
+    args = ros_args(files)
+    extra_env = dict(env or {})
+    specs: list[ProcessSpec] = []
+    if opts.composed:
+        specs.append(
+            ProcessSpec(
+                "composed",
+                "",
+                sys.executable,
+                ("-m", "flexlink_bringup.composed", "--plant", opts.plant, *args),
+                env=extra_env,
+            )
+        )
+    else:
+        package, exe = PLANTS[opts.plant]
+        specs += [
+            ProcessSpec("plant", package, exe, args, env=extra_env),
+            ProcessSpec("amplifier", "flexlink_sim", "amplifier", args, env=extra_env),
+            ProcessSpec("controller", "flexlink_control", "controller", args, env=extra_env),
+        ]
+    if opts.record:
+        rec_args: tuple[str, ...] = (*args, "-p", f"scenario:={opts.scenario}")
+        if opts.run_dir is not None:
+            rec_args = (*rec_args, "-p", f"output_dir:={opts.run_dir}", "-p", "bag_name:=bag")
+        specs.append(
+            ProcessSpec(
+                "recorder", "flexlink_record", "recorder", rec_args, optional=True, env=extra_env
+            )
+        )
+    if opts.view:
+        specs.append(
+            ProcessSpec(
+                "foxglove_bridge",
+                "flexlink_record",
+                "foxglove_bridge",
+                args,
+                optional=True,
+                env=extra_env,
+            )
+        )
+    return specs

@@ -1,0 +1,265 @@
+"""The controller node (``ros2 run flexlink_control controller``): thesis eq. 4.1 at 1 kHz.
+
+``u = -Kp (theta - theta_d) - Kd theta_dot - Kf y_dot(L, t)`` computed by
+:class:`flexlink_control.tip_feedback.TipFeedbackController` (batch of 1) from what a real arm
+measures: the encoder angle and the strain-gauge tip deflection of the same tick. The rates come
+from the library's derivative filters (cut-off ``derivative_cutoff_hz``).
+
+- Tick j is answered (``motor_voltage`` tick j) once both readings of tick j (same tick, same
+  stamp) have arrived; readings of two ticks may be in flight at once (lockstep pipeline).
+  A repeated tick (the lockstep plant republishes when a message was lost) is answered from a
+  cache keyed by (tick, stamp): the filters are stepped once per tick, never twice.
+- Tick 0, or a tick lower than the last answered with a newer stamp, starts a new episode
+  (stamps never run backwards: sim time carries on across episodes): the filters are reset
+  to rest at that tick's encoder angle and zero deflection (the episode starts at rest,
+  undeflected; no derivative kick), exactly as :func:`flexlink_control.episode.simulate_episode`.
+- ``kp``, ``kd``, ``kf``, ``theta_d`` are dynamic parameters with ranges: a change takes effect at
+  the next tick; a value out of range is refused with the reason. A ``setpoint`` message sets
+  ``theta_d`` through the same validation.
+- Non-finite readings never produce a command: the node publishes 0 V for that tick, counts it
+  (``/diagnostics``) and resets the filters at the next good tick.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from flexlink_sim.node_support import (
+    COMMAND_QOS,
+    LATCHED_QOS,
+    SENSOR_QOS,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_status,
+    run_nodes,
+    validate_parameters,
+)
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
+from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
+
+__all__ = ["CONTROLLER_PARAMS", "ControllerNode", "main"]
+
+#: Parameter schema of the controller node (ranges as in docs/plant-interface.md).
+CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "kp",
+        17.9569,
+        "eq. 4.1 proportional gain on the hub angle error [V/rad]",
+        low=0.0,
+        high=100.0,
+    ),
+    ParamSpec("kd", 3.9904, "eq. 4.1 gain on the hub rate [V s/rad]", low=0.0, high=50.0),
+    ParamSpec(
+        "kf", 1.2505, "eq. 4.1 gain on the tip-deflection rate [V s/m]", low=-1000.0, high=1000.0
+    ),
+    ParamSpec("theta_d", 0.0, "eq. 4.1 hub angle setpoint theta_des [rad]", low=-1.57, high=1.57),
+    ParamSpec(
+        "derivative_cutoff_hz",
+        50.0,
+        "cut-off of the derivative filters [Hz]",
+        low=1.0,
+        high=450.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "output_limit_v",
+        10.0,
+        "output clip +-limit [V] (Q8 DAC range)",
+        low=0.1,
+        high=10.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "sample_rate_hz",
+        1000.0,
+        "tick rate of the graph [Hz]",
+        low=10.0,
+        high=20000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "diagnostics_period_s",
+        1.0,
+        "period of /diagnostics [s]",
+        low=0.05,
+        high=60.0,
+        read_only=True,
+    ),
+)
+
+_GAINS = ("kp", "kd", "kf")
+_CACHE = 8  # answers (and half-complete readings) kept, by (tick, stamp)
+
+
+class ControllerNode(Node):
+    """Eq. 4.1 on the encoder and strain-gauge topics; see the module docstring."""
+
+    def __init__(self, name: str = "controller", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.values = declare_parameters(self, CONTROLLER_PARAMS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        v = self.values
+        self.controller = TipFeedbackController(
+            TipFeedbackGains(float(v["kp"]), float(v["kd"]), float(v["kf"])),
+            dt_s=1.0 / float(v["sample_rate_hz"]),
+            derivative_cutoff_hz=float(v["derivative_cutoff_hz"]),
+            output_limit_v=float(v["output_limit_v"]),
+            batch=1,
+        )
+        self.theta_d = float(v["theta_d"])
+        # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
+        self.pending: dict[tuple[int, int], list[Any]] = {}
+        self.answers: OrderedDict[tuple[int, int], MotorCommand] = OrderedDict()
+        self.answered_tick = -1
+        self.answered_stamp = -1
+        self.need_reset = True
+        self.counters = {
+            "answers": 0,
+            "repeats": 0,
+            "episodes": 0,
+            "bad_readings": 0,
+            "refused_parameters": 0,
+            "saturated": 0,
+        }
+        self.last_refusal = ""
+        self.pub_cmd = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
+        self.create_subscription(StrainGaugeReading, "strain_gauge", self._on_strain, SENSOR_QOS)
+        self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
+        self.create_timer(
+            float(v["diagnostics_period_s"]),
+            self._publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
+        self.get_logger().info(
+            f"controller ready: kp={v['kp']} kd={v['kd']} kf={v['kf']} theta_d={self.theta_d}"
+        )
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> Any:
+        result = validate_parameters(CONTROLLER_PARAMS, params)
+        if not result.successful:
+            self.counters["refused_parameters"] += 1
+            self.last_refusal = result.reason
+            self.get_logger().warning(f"parameter update refused: {result.reason}")
+        return result
+
+    def _after_set_parameters(self, params: Sequence[Parameter]) -> None:
+        changed = False
+        for p in params:
+            if p.name in _GAINS:
+                self.values[p.name] = float(p.value)
+                changed = True
+            elif p.name == "theta_d":
+                self.theta_d = float(p.value)
+        if changed:
+            v = self.values
+            self.controller.set_gains(
+                TipFeedbackGains(float(v["kp"]), float(v["kd"]), float(v["kf"]))
+            )
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        value = float(msg.hub_angle_rad)
+        if not math.isfinite(value):
+            self.counters["refused_parameters"] += 1
+            self.last_refusal = f"setpoint hub_angle_rad={value!r} is not finite"
+            self.get_logger().warning(self.last_refusal)
+            return
+        self.set_parameters([Parameter("theta_d", Parameter.Type.DOUBLE, value)])
+
+    # ------------------------------------------------------------------ readings
+    @staticmethod
+    def _key(msg: EncoderReading | StrainGaugeReading) -> tuple[int, int]:
+        stamp = msg.header.stamp
+        return int(msg.tick), int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+    def _on_encoder(self, msg: EncoderReading) -> None:
+        key = self._key(msg)
+        self.pending.setdefault(key, [None, None])[0] = msg
+        self._maybe_answer(key)
+
+    def _on_strain(self, msg: StrainGaugeReading) -> None:
+        key = self._key(msg)
+        self.pending.setdefault(key, [None, None])[1] = msg
+        self._maybe_answer(key)
+
+    def _maybe_answer(self, key: tuple[int, int]) -> None:
+        enc, sg = self.pending[key]
+        if enc is None or sg is None:
+            return
+        del self.pending[key]
+        cached = self.answers.get(key)
+        if cached is not None:  # a repeated tick: same answer, filters not stepped again
+            self.counters["repeats"] += 1
+            self.pub_cmd.publish(cached)
+            return
+        tick, stamp_ns = key
+        if tick == 0 or (tick < self.answered_tick and stamp_ns > self.answered_stamp):
+            self.need_reset = True
+            self.counters["episodes"] += 1
+        theta = float(enc.angle_rad)
+        y = float(sg.tip_deflection_m)
+        if not (math.isfinite(theta) and math.isfinite(y)):
+            self.counters["bad_readings"] += 1
+            u = 0.0
+            self.need_reset = True
+        else:
+            if self.need_reset:
+                # As simulate_episode: filters at rest on the rest state's noise-free readings,
+                # the (noise-free) encoder angle and zero deflection.
+                self.controller.reset(theta, 0.0)
+                self.need_reset = False
+            out = self.controller.step(np.array([theta]), np.array([y]), self.theta_d)
+            u = float(out[0])
+            if abs(u) >= self.controller.output_limit_v:
+                self.counters["saturated"] += 1
+        cmd = MotorCommand(tick=tick, voltage_v=u)
+        cmd.header.stamp = enc.header.stamp
+        cmd.header.frame_id = "hub"
+        self.answered_tick = tick
+        self.answered_stamp = stamp_ns
+        self.answers[key] = cmd
+        if len(self.answers) > _CACHE:
+            self.answers.popitem(last=False)
+        if len(self.pending) > _CACHE:  # readings whose partner was lost
+            for old in [k for k in self.pending if k[1] < stamp_ns][: len(self.pending) - _CACHE]:
+                del self.pending[old]
+        self.counters["answers"] += 1
+        self.pub_cmd.publish(cmd)
+
+    def _publish_diagnostics(self) -> None:
+        values: dict[str, Any] = dict(self.counters)
+        values.update({k: self.values[k] for k in _GAINS})
+        values["theta_d"] = self.theta_d
+        values["last_tick"] = self.answered_tick
+        if self.last_refusal:
+            values["last_refusal"] = self.last_refusal
+        level, message = DiagnosticStatus.OK, "ok"
+        if self.counters["bad_readings"]:
+            level = DiagnosticStatus.WARN
+            message = f"{self.counters['bad_readings']} non-finite readings answered with 0 V"
+        status = diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run flexlink_control controller``: run the controller node until Ctrl-C/SIGTERM."""
+    return run_nodes([ControllerNode], args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

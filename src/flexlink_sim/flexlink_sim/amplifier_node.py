@@ -1,0 +1,309 @@
+"""The amplifier node (``ros2 run flexlink_sim amplifier``): command voltage -> motor drive.
+
+Answers every ``motor_voltage`` (tick j) with one ``motor_drive`` (tick j) computed by
+:class:`flexlink_sim.amplifier.Amplifier` (batch of 1): the Quanser linear current amplifier
+(0.5 A/V, peak/continuous current limits; the 28 V compliance is applied by the plant, which knows
+the back-EMF) or the voltage-amplifier option (``mode`` parameter).
+
+Safety, in this order (docs/graph.md):
+
+- disabled (``~/enable`` false, or ``start_enabled`` false): zero output, ``enabled = false``;
+- watchdog fault latched: zero output, ``fault = true``, until ``~/enable`` true;
+- a command that is NaN/inf or beyond ``+-command_limit_v`` is rejected: that tick's output is
+  zero (``fault = true`` with the reason in that message only), it is counted and reported in
+  ``/diagnostics``; the next good command is served normally.
+
+The watchdog (:class:`flexlink_sim.amplifier.Watchdog`) is fed by every good command on the node
+clock (sim time under ``use_sim_time``, so a paused lockstep graph never trips it) and checked by
+a steady wall-clock timer every ``watchdog_timeout_s / 5``. When commands stop for longer than
+``watchdog_timeout_s`` (default 10 ms) after the first command since enabling, the output drops
+to zero, a fault drive is published and the fault latches.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import OrderedDict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_srvs.srv import SetBool
+
+from flexlink_msgs.msg import MotorCommand, MotorDrive
+from flexlink_sim.node_support import (
+    COMMAND_QOS,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_status,
+    run_nodes,
+    validate_parameters,
+)
+
+__all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "main"]
+
+#: Parameter schema of the amplifier node.
+AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "preset", "link1", "physical preset with the amplifier data (Table 3.4)", read_only=True
+    ),
+    ParamSpec(
+        "mode",
+        "current",
+        "current: linear current amplifier (0.5 A/V); voltage: the voltage-amplifier option",
+        choices=("current", "voltage"),
+        read_only=True,
+    ),
+    ParamSpec(
+        "sample_rate_hz",
+        1000.0,
+        "tick rate of the graph [Hz] (thermal model step)",
+        low=10.0,
+        high=20000.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "watchdog_timeout_s",
+        0.01,
+        "drop the output to zero and latch a fault when no command came for this long [s]",
+        low=0.001,
+        high=10.0,
+    ),
+    ParamSpec(
+        "command_limit_v",
+        10.0,
+        "commands beyond +-this are rejected [V] (Q8 DAC range)",
+        low=0.1,
+        high=100.0,
+    ),
+    ParamSpec(
+        "start_enabled",
+        True,
+        "enable the output at start-up (else wait for ~/enable)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "diagnostics_period_s",
+        1.0,
+        "period of /diagnostics [s]",
+        low=0.05,
+        high=60.0,
+        read_only=True,
+    ),
+)
+
+
+class AmplifierNode(Node):
+    """The amplifier model between ``motor_voltage`` and ``motor_drive``."""
+
+    def __init__(self, name: str = "amplifier", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.values = declare_parameters(self, AMPLIFIER_PARAMS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        from flexlink_sim.amplifier import Amplifier, Watchdog  # noqa: PLC0415
+        from flexlink_sim.params import load_preset  # noqa: PLC0415
+
+        v = self.values
+        params = load_preset(str(v["preset"]))
+        self.amp = Amplifier(
+            params.amplifier,
+            mode=str(v["mode"]),  # type: ignore[arg-type]
+            batch=1,
+            dt_s=1.0 / float(v["sample_rate_hz"]),
+        )
+        self._watchdog_cls = Watchdog
+        self.watchdog = Watchdog(float(v["watchdog_timeout_s"]))
+        self.mode_code = (
+            MotorDrive.MODE_CURRENT if v["mode"] == "current" else MotorDrive.MODE_VOLTAGE
+        )
+        self.command_limit_v = float(v["command_limit_v"])
+        self.enabled = bool(v["start_enabled"])
+        self.armed = False  # fed at least once since enabling
+        self.fault = ""
+        self.last_tick = 0
+        self.last_stamp = TimeMsg()
+        self.answers: OrderedDict[tuple[int, int], MotorDrive] = OrderedDict()
+        self.counters = {
+            "commands": 0,
+            "rejected_nonfinite": 0,
+            "rejected_out_of_range": 0,
+            "saturated": 0,
+            "watchdog_trips": 0,
+            "enables": 0,
+        }
+        self.pub_drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(MotorCommand, "motor_voltage", self._on_command, COMMAND_QOS)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wd_timer = self.create_timer(
+            float(v["watchdog_timeout_s"]) / 5.0, self._check_watchdog, clock=self._steady
+        )
+        self.create_timer(
+            float(v["diagnostics_period_s"]), self._publish_diagnostics, clock=self._steady
+        )
+        self.get_logger().info(
+            f"amplifier ready: {v['mode']} mode, watchdog {v['watchdog_timeout_s']} s, "
+            f"{'enabled' if self.enabled else 'disabled'}"
+        )
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params: Sequence[Any]) -> Any:
+        return validate_parameters(AMPLIFIER_PARAMS, params)
+
+    def _after_set_parameters(self, params: Sequence[Any]) -> None:
+        for p in params:
+            if p.name == "watchdog_timeout_s":
+                self.watchdog = self._watchdog_cls(float(p.value))
+                self.armed = False
+                self._wd_timer.cancel()
+                self.destroy_timer(self._wd_timer)
+                self._wd_timer = self.create_timer(
+                    float(p.value) / 5.0, self._check_watchdog, clock=self._steady
+                )
+            elif p.name == "command_limit_v":
+                self.command_limit_v = float(p.value)
+
+    # ------------------------------------------------------------------ callbacks
+    def _now_s(self) -> float:
+        return float(self.get_clock().now().nanoseconds) * 1e-9
+
+    def _publish(  # noqa: PLR0917 (the fields of one MotorDrive)
+        self,
+        tick: int,
+        stamp: TimeMsg,
+        current_a: float,
+        voltage_v: float,
+        saturated: bool,
+        fault: str,
+    ) -> MotorDrive:
+        msg = MotorDrive(
+            tick=tick,
+            mode=self.mode_code,
+            current_a=current_a,
+            voltage_v=voltage_v,
+            enabled=self.enabled,
+            saturated=saturated,
+            fault=bool(fault),
+            fault_reason=fault,
+        )
+        msg.header.stamp = stamp
+        msg.header.frame_id = "hub"
+        self.pub_drive.publish(msg)
+        return msg
+
+    def _on_command(self, msg: MotorCommand) -> None:
+        tick = int(msg.tick)
+        key = (tick, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+        cached = self.answers.get(key)
+        if cached is not None and not self.fault and self.enabled:
+            self.pub_drive.publish(cached)  # a repeated tick: same drive, model not stepped
+            return
+        if tick == 0 or tick < self.last_tick:
+            self.amp.reset()  # a new episode: thermal state zeroed, as simulate_episode does
+        self.last_tick = tick
+        self.last_stamp = msg.header.stamp
+        self.counters["commands"] += 1
+        u = float(msg.voltage_v)
+        if not self.enabled:
+            self._publish(tick, msg.header.stamp, 0.0, 0.0, False, "")
+            return
+        if self.fault:
+            self._publish(tick, msg.header.stamp, 0.0, 0.0, False, self.fault)
+            return
+        if not math.isfinite(u):
+            self.counters["rejected_nonfinite"] += 1
+            self._publish(
+                tick,
+                msg.header.stamp,
+                0.0,
+                0.0,
+                False,
+                f"rejected non-finite command {u!r} V at tick {tick}",
+            )
+            return
+        if abs(u) > self.command_limit_v:
+            self.counters["rejected_out_of_range"] += 1
+            self._publish(
+                tick,
+                msg.header.stamp,
+                0.0,
+                0.0,
+                False,
+                f"rejected command {u!r} V beyond +-{self.command_limit_v} V at tick {tick}",
+            )
+            return
+        self.watchdog.feed(self._now_s())
+        self.armed = True
+        out = self.amp.apply(np.array([u]), True)
+        saturated = bool(out.saturated[0])
+        if saturated:
+            self.counters["saturated"] += 1
+        drive = self._publish(
+            tick, msg.header.stamp, float(out.current_a[0]), float(out.voltage_v[0]), saturated, ""
+        )
+        self.answers[key] = drive
+        if len(self.answers) > 8:
+            self.answers.popitem(last=False)
+
+    def _check_watchdog(self) -> None:
+        if not self.enabled or self.fault or not self.armed:
+            return
+        if self.watchdog.expired(self._now_s()):
+            self.counters["watchdog_trips"] += 1
+            self.fault = (
+                f"watchdog: no motor_voltage for more than {self.watchdog.timeout_s} s after "
+                f"tick {self.last_tick}; re-enable to recover"
+            )
+            self.get_logger().error(self.fault)
+            self._publish(self.last_tick, self.last_stamp, 0.0, 0.0, False, self.fault)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.counters["enables"] += 1
+        self.enabled = bool(request.data)
+        cleared = self.fault
+        self.fault = ""
+        self.armed = False
+        self.watchdog.reset()
+        if not self.enabled:
+            self._publish(self.last_tick, self.last_stamp, 0.0, 0.0, False, "")
+        response.success = True
+        response.message = ("enabled" if self.enabled else "disabled") + (
+            f" (cleared: {cleared})" if cleared else ""
+        )
+        self.get_logger().info(f"amplifier {response.message}")
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        values: dict[str, Any] = dict(self.counters)
+        values.update(
+            {"enabled": self.enabled, "fault": self.fault or "none", "mode": self.values["mode"]}
+        )
+        rejected = self.counters["rejected_nonfinite"] + self.counters["rejected_out_of_range"]
+        if self.fault:
+            level, message = DiagnosticStatus.ERROR, self.fault
+        elif not self.enabled:
+            level, message = DiagnosticStatus.WARN, "disabled"
+        elif rejected:
+            level, message = DiagnosticStatus.WARN, f"{rejected} bad commands rejected (held 0)"
+        else:
+            level, message = DiagnosticStatus.OK, "ok"
+        status = diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run flexlink_sim amplifier``: run the amplifier node until Ctrl-C/SIGTERM."""
+    return run_nodes([AmplifierNode], args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

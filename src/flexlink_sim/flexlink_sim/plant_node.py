@@ -1,0 +1,683 @@
+"""The simulated plant node (``ros2 run flexlink_sim plant``): the arm at 1 kHz on ROS topics.
+
+Each tick j (docs/plant-interface.md, DESIGN.md "One tick"): latch the drive that answers tick
+j-1, sample the sensors from x_j, publish ``encoder``, ``strain_gauge``, ``joint_states``,
+``ground_truth`` (and ``/clock`` in lockstep) with tick j and one stamp, advance
+``x_{j+1} = step(x_j, d_{j-1})``. The physics is :class:`flexlink_sim.plant.Plant` (batch of 1),
+the same object the offline simulator and the batch tuner step; this file only maps messages.
+
+Modes
+-----
+``realtime``
+    Absolute wall-clock deadlines ``t0 + j dt`` (no drift): sleep in ``spin_once`` until
+    ``spin_margin_s`` before the deadline, then busy-wait on ``time.perf_counter``. The latest
+    drive is applied; a tick whose drive is not the answer to the previous tick is *late*. A drive
+    older than ``drive_timeout_s`` counts as zero (a dead amplifier cannot leave current on).
+``lockstep``
+    Tick j+1 only after ``motor_drive`` tick j arrived; ``/clock`` carries the sim time. If the
+    drive has not come after ``lockstep_resend_s`` (wall), tick j's readings are published again
+    (the controller answers a repeated tick from its cache), so one lost best-effort message
+    cannot stall the graph; after ``lockstep_stall_s`` the episode fails.
+
+Services ``~/reset_episode`` and ``~/run_episode`` (flexlink_msgs/srv) live on a helper node
+served by a ``SingleThreadedExecutor`` (they block for the episode), while topics run on the
+``EventsExecutor`` that the episode loop spins (node_support.run_nodes).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from flexlink_msgs.msg import (
+    EncoderReading,
+    MotorDrive,
+    PlantGroundTruth,
+    Setpoint,
+    StrainGaugeReading,
+)
+from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_sim.node_support import (
+    COMMAND_QOS,
+    LATCHED_QOS,
+    SENSOR_QOS,
+    NodeRuntime,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_status,
+    percentiles_us,
+    run_nodes,
+    validate_parameters,
+)
+
+__all__ = ["PLANT_PARAMS", "PlantNode", "main"]
+
+#: Parameter schema of the plant node (config/graph.yaml holds values for these keys only).
+PLANT_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "preset",
+        "link1",
+        "physical preset: a name in config/ (link1, link2) or a YAML path",
+        read_only=True,
+    ),
+    ParamSpec("model", "amm", "beam model", choices=("amm", "fem"), read_only=True),
+    ParamSpec("n_modes", 2, "AMM: number of flexible assumed modes", low=1, high=8, read_only=True),
+    ParamSpec("n_elements", 1, "FEM: number of beam elements", low=1, high=40, read_only=True),
+    ParamSpec(
+        "drive",
+        "current",
+        "what motor_drive carries: current (i_ref [A], linear current "
+        "amplifier) or voltage (armature voltage [V])",
+        choices=("current", "voltage"),
+        read_only=True,
+    ),
+    ParamSpec("sample_rate_hz", 1000.0, "tick rate [Hz]", low=10.0, high=20000.0, read_only=True),
+    ParamSpec(
+        "mode",
+        "realtime",
+        "realtime: wall-clock deadlines; lockstep: one tick per drive, sim time on /clock",
+        choices=("realtime", "lockstep"),
+        read_only=True,
+    ),
+    ParamSpec(
+        "noise_seed",
+        -1,
+        "seed of the sensor noise (numpy default_rng); -1 = no noise",
+        low=-1,
+        high=2**31 - 1,
+        read_only=True,
+    ),
+    ParamSpec(
+        "spin_margin_s",
+        0.00025,
+        "realtime: stop sleeping this long before a deadline and busy-wait the rest [s]",
+        low=0.0,
+        high=0.01,
+    ),
+    ParamSpec(
+        "start_delay_s",
+        0.005,
+        "realtime: first deadline this long after run_episode [s]",
+        low=0.0,
+        high=1.0,
+    ),
+    ParamSpec(
+        "drive_timeout_s",
+        0.05,
+        "realtime: a drive older than this counts as zero [s]",
+        low=0.001,
+        high=10.0,
+    ),
+    ParamSpec(
+        "match_timeout_s",
+        5.0,
+        "wait this long for a motor_drive publisher before an episode starts [s]",
+        low=0.0,
+        high=60.0,
+    ),
+    ParamSpec(
+        "lockstep_pipeline",
+        2,
+        "lockstep: ticks in flight; 2 publishes tick j+1 as soon "
+        "as drive j-1 is in (x_{j+1} needs only d_{j-1}), 1 waits for drive j first; the "
+        "result is the same",
+        low=1,
+        high=2,
+    ),
+    ParamSpec(
+        "lockstep_resend_s",
+        0.02,
+        "lockstep: republish a tick's readings when its drive "
+        "has not come after this wall time [s]",
+        low=0.001,
+        high=10.0,
+    ),
+    ParamSpec(
+        "lockstep_stall_s",
+        5.0,
+        "lockstep: fail the episode when a tick's drive has not come after this wall time [s]",
+        low=0.01,
+        high=600.0,
+    ),
+    ParamSpec(
+        "late_threshold_s",
+        0.0005,
+        "a tick woken later than this counts as an overrun [s]",
+        low=1e-6,
+        high=1.0,
+    ),
+    ParamSpec(
+        "diagnostics_period_s",
+        1.0,
+        "period of /diagnostics [s]",
+        low=0.05,
+        high=60.0,
+        read_only=True,
+    ),
+)
+
+_CLOCK_QOS = QoSProfile(depth=1)  # reliable, keep last 1 (rclpy's /clock subscriber is best effort)
+
+
+def _stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class PlantNode(Node):
+    """One simulated arm on ROS topics; see the module docstring for the tick protocol."""
+
+    def __init__(self, name: str = "plant", **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self.values = declare_parameters(self, PLANT_PARAMS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        v = self.values
+        self.dt_s = 1.0 / float(v["sample_rate_hz"])
+        self.dt_ns = round(self.dt_s * 1e9)
+        self.mode = str(v["mode"])
+        self._build_physics()
+
+        self.pub_encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+        self.pub_strain = self.create_publisher(StrainGaugeReading, "strain_gauge", SENSOR_QOS)
+        self.pub_joint = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
+        self.pub_truth = self.create_publisher(PlantGroundTruth, "ground_truth", SENSOR_QOS)
+        self.pub_setpoint = self.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_clock = (
+            self.create_publisher(Clock, "/clock", _CLOCK_QOS) if self.mode == "lockstep" else None
+        )
+        self.create_subscription(MotorDrive, "motor_drive", self._on_drive, COMMAND_QOS)
+        self.drive_topic = self.resolve_topic_name("motor_drive")
+
+        # Blocking services on a helper node (see run_nodes); names under this node's name.
+        self.service_node = rclpy.create_node(
+            f"{self.get_name()}_episodes",
+            namespace=self.get_namespace(),
+            context=self.context,
+            use_global_arguments=False,
+            start_parameter_services=False,
+        )
+        base = self.get_fully_qualified_name()
+        self.service_node.create_service(ResetEpisode, f"{base}/reset_episode", self._on_reset)
+        self.service_node.create_service(RunEpisode, f"{base}/run_episode", self._on_run)
+        self.side_nodes = [self.service_node]
+        self.runtime: NodeRuntime | None = None
+
+        # Episode state.
+        self.x: np.ndarray = self.plant.initial_state(0.0)
+        self.tick = 0
+        self.duration_s = 0.0
+        self.setpoint_rad = 0.0
+        self.ready = False
+        self.reset_time = -math.inf
+        self.running = False
+        self.sim_offset_ns = 0
+        self.last_stamp_ns = -self.dt_ns
+        # Latest drive: tick, value (A or V), arrival (perf_counter), mode ok.
+        self.drive_tick = -1
+        self.drive_value = 0.0
+        self.drive_time = -math.inf
+        self.drives: dict[int, float] = {}
+        self.pub_time: np.ndarray = np.zeros(0)
+        self.loop_latency: np.ndarray = np.zeros(0)
+        self.lateness: np.ndarray = np.zeros(0)
+        # Counters (whole life of the node) and the last episode's statistics.
+        self.counters = {
+            "episodes": 0,
+            "ticks": 0,
+            "late_ticks": 0,
+            "overrun_ticks": 0,
+            "resends": 0,
+            "rejected_drives": 0,
+            "stale_drives": 0,
+            "limit_ticks": 0,
+            "limit_hits": 0,
+        }
+        self.limit_state = (False, False)
+        self.last_stats: dict[str, Any] = {}
+        self._resend_cache: dict[int, tuple[Any, ...]] = {}
+        self.create_timer(float(v["diagnostics_period_s"]), self._publish_diagnostics)
+        self.get_logger().info(
+            f"plant ready: preset {v['preset']}, {v['model']}, {1.0 / self.dt_s:.0f} Hz, "
+            f"{self.mode}, drive {v['drive']}"
+        )
+
+    # ------------------------------------------------------------------ physics (library calls)
+    def _build_physics(self) -> None:
+        from flexlink_sim.model import ModelConfig  # noqa: PLC0415
+        from flexlink_sim.params import load_preset  # noqa: PLC0415
+        from flexlink_sim.plant import Plant  # noqa: PLC0415
+
+        v = self.values
+        self.params = load_preset(str(v["preset"]))
+        self.config = ModelConfig(
+            model=str(v["model"]),  # type: ignore[arg-type]
+            n_modes=int(v["n_modes"]),
+            n_elements=int(v["n_elements"]),
+            drive=str(v["drive"]),  # type: ignore[arg-type]
+        )
+        seed = int(v["noise_seed"])
+        self.noise_seed: int | None = seed if seed >= 0 else None
+        self._plant_cls = Plant
+        self.plant = Plant(self.params, self.config, self.dt_s, batch=1, noise_seed=self.noise_seed)
+        self.drive_mode = (
+            MotorDrive.MODE_CURRENT if v["drive"] == "current" else MotorDrive.MODE_VOLTAGE
+        )
+        self.link_length_m = float(self.params.link.length_m)
+
+    # ------------------------------------------------------------------ callbacks
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Get the executor and stop flag from run_nodes (the episode loop spins them)."""
+        self.runtime = runtime
+
+    def _on_set_parameters(self, params: Sequence[Any]) -> Any:
+        return validate_parameters(PLANT_PARAMS, params)
+
+    def _on_drive(self, msg: MotorDrive) -> None:
+        now = time.perf_counter()
+        tick = int(msg.tick)
+        value = float(msg.current_a if msg.mode == MotorDrive.MODE_CURRENT else msg.voltage_v)
+        if msg.mode != self.drive_mode or not math.isfinite(value):
+            # A drive of the wrong kind or not finite never reaches the physics: zero instead.
+            self.counters["rejected_drives"] += 1
+            value = 0.0
+        if not msg.enabled or msg.fault:
+            value = 0.0
+        if not self.running:
+            return
+        if tick < self.drive_tick and not msg.fault:
+            self.counters["stale_drives"] += 1
+        else:
+            self.drive_tick = tick
+            self.drive_value = value
+            self.drive_time = now
+        if tick not in self.drives:
+            self.drives[tick] = value
+            if 0 <= tick < self.pub_time.size:
+                self.loop_latency[tick] = now - self.pub_time[tick]
+            if len(self.drives) > 16:
+                for old in [k for k in self.drives if k < tick - 8]:
+                    del self.drives[old]
+
+    def _on_reset(
+        self, request: ResetEpisode.Request, response: ResetEpisode.Response
+    ) -> ResetEpisode.Response:
+        theta0 = float(request.initial_hub_angle_rad)
+        setpoint = float(request.setpoint_rad)
+        duration = float(request.duration_s)
+        bad = [
+            f"{name}={val!r}"
+            for name, val in (
+                ("initial_hub_angle_rad", theta0),
+                ("setpoint_rad", setpoint),
+                ("duration_s", duration),
+            )
+            if not math.isfinite(val)
+        ]
+        lim = self.params.limits
+        if bad:
+            response.message = f"not finite: {', '.join(bad)}"
+        elif duration < 0.0:
+            response.message = f"duration_s={duration!r} is negative"
+        elif not lim.low_rad <= theta0 <= lim.high_rad:
+            response.message = (
+                f"initial_hub_angle_rad={theta0!r} is outside the limit switches "
+                f"[{lim.low_rad}, {lim.high_rad}] rad"
+            )
+        elif self.running:
+            response.message = "an episode is running"
+        else:
+            # A fresh plant: the same noise sequence as an offline run with the same seed.
+            self.plant = self._plant_cls(
+                self.params, self.config, self.dt_s, batch=1, noise_seed=self.noise_seed
+            )
+            self.x = self.plant.initial_state(theta0)
+            self.tick = 0
+            self.duration_s = duration
+            self.setpoint_rad = setpoint
+            self.ready = True
+            self.reset_time = time.monotonic()
+            self.limit_state = (False, False)
+            self.pub_setpoint.publish(
+                Setpoint(
+                    header=self._header_stamp(self._now_ns_for_tick(0)),
+                    hub_angle_rad=setpoint,
+                    tip_position_m=self.link_length_m * setpoint,
+                )
+            )
+            response.success = True
+            response.message = (
+                f"reset: theta0={theta0} rad, setpoint={setpoint} rad, duration={duration} s"
+            )
+        if not response.success:
+            self.get_logger().warning(f"reset_episode refused: {response.message}")
+        return response
+
+    def _on_run(
+        self, request: RunEpisode.Request, response: RunEpisode.Response
+    ) -> RunEpisode.Response:
+        duration = float(request.duration_s)
+        if not math.isfinite(duration) or duration < 0.0:
+            response.message = f"duration_s={duration!r} is not a finite number >= 0"
+            return response
+        if not self.ready:
+            response.message = "call reset_episode first (each episode starts from a reset)"
+            return response
+        if self.runtime is None:
+            response.message = "the node is not run by run_nodes (no executor to spin)"
+            return response
+        if duration <= 0.0:
+            duration = self.duration_s
+        n_ticks = round(duration / self.dt_s) if duration > 0 else sys.maxsize
+        self.ready = False
+        try:
+            stats = self.run_episode(n_ticks)
+        except Exception as exc:  # the service must answer; the reason goes to the caller
+            self.get_logger().error(f"episode failed: {exc!r}")
+            response.message = f"episode failed: {exc!r}"
+            return response
+        response.success = bool(stats["success"])
+        response.ticks = int(stats["ticks"])
+        response.late_ticks = int(stats["late_ticks"])
+        response.wall_time_s = float(stats["wall_time_s"])
+        response.message = json.dumps(stats, allow_nan=True, separators=(",", ":"))
+        return response
+
+    # ------------------------------------------------------------------ episode
+    def _now_ns_for_tick(self, j: int) -> int:
+        if self.mode == "lockstep":
+            return self.sim_offset_ns + j * self.dt_ns
+        return self.get_clock().now().nanoseconds
+
+    @staticmethod
+    def _header_stamp(ns: int) -> Any:
+        from std_msgs.msg import Header  # noqa: PLC0415
+
+        return Header(stamp=_stamp(ns), frame_id="hub")
+
+    def _sample_and_publish(self, j: int) -> None:
+        """Sample the sensors from x_j and publish tick j's messages (cached for resends)."""
+        ns = self._now_ns_for_tick(j)
+        stamp = _stamp(ns)
+        self.last_stamp_ns = ns
+        sensed = self.plant.sense(self.x)
+        truth = self.plant.truth(self.x)
+        enc = EncoderReading(
+            tick=j,
+            counts=int(sensed.encoder_counts[0]),
+            counts_per_rev=int(self.params.encoder.counts_per_rev),
+            angle_rad=float(sensed.encoder_angle_rad[0]),
+        )
+        sg = StrainGaugeReading(
+            tick=j,
+            bridge_voltage_v=float(sensed.bridge_voltage_v[0]),
+            tip_deflection_m=float(sensed.tip_deflection_m[0]),
+        )
+        js = JointState(
+            name=["hub"],
+            position=[float(sensed.encoder_angle_rad[0])],
+            velocity=[float(truth.hub_rate_rad_s[0])],
+            effort=[],
+        )
+        low = bool(truth.limit_low[0])
+        high = bool(truth.limit_high[0])
+        gt = PlantGroundTruth(
+            tick=j,
+            model=str(self.values["model"]),
+            hub_angle_rad=float(truth.hub_angle_rad[0]),
+            hub_rate_rad_s=float(truth.hub_rate_rad_s[0]),
+            coordinates=[float(c) for c in truth.coordinates[0]],
+            coordinate_rates=[float(c) for c in truth.coordinate_rates[0]],
+            tip_deflection_m=float(truth.tip_deflection_m[0]),
+            tip_position_m=float(truth.tip_position_m[0]),
+            armature_current_a=float(truth.armature_current_a[0]),
+            hub_torque_nm=float(truth.hub_torque_nm[0]),
+            limit_low=low,
+            limit_high=high,
+        )
+        for msg in (enc, sg, js, gt):
+            msg.header.stamp = stamp
+            msg.header.frame_id = "hub"
+        if low or high:
+            self.counters["limit_ticks"] += 1
+            if (low, high) != self.limit_state:
+                self.counters["limit_hits"] += 1
+                side = "low" if low else "high"
+                self.get_logger().warning(
+                    f"limit switch {side} hit at tick {j}: hub held at the hard stop "
+                    f"({gt.hub_angle_rad:.4f} rad)"
+                )
+        self.limit_state = (low, high)
+        clock = Clock(clock=stamp) if self.pub_clock is not None else None
+        if self.mode == "lockstep":
+            self._resend_cache[j] = (clock, enc, sg, js, gt)
+            self._resend_cache.pop(j - 4, None)
+        self._publish(j, (clock, enc, sg, js, gt))
+
+    def _publish_cached(self, j: int) -> None:
+        cached = self._resend_cache.get(j)
+        if cached is not None:
+            self._publish(j, cached, resend=True)
+
+    def _publish(self, j: int, msgs: tuple[Any, ...], resend: bool = False) -> None:
+        clock, enc, sg, js, gt = msgs
+        if clock is not None and self.pub_clock is not None:
+            self.pub_clock.publish(clock)
+        if j < self.pub_time.size and not resend:
+            self.pub_time[j] = time.perf_counter()
+        self.pub_encoder.publish(enc)
+        self.pub_strain.publish(sg)
+        self.pub_joint.publish(js)
+        self.pub_truth.publish(gt)
+
+    def _advance(self, drive_value: float) -> None:
+        self.x = self.plant.step(self.x, np.array([drive_value]))
+
+    def _wait_for_drive_publisher(self) -> None:
+        rt = self.runtime
+        if rt is None:
+            return
+        deadline = time.monotonic() + float(self.values["match_timeout_s"])
+        while self.count_publishers(self.drive_topic) < 1 and time.monotonic() < deadline:
+            if rt.stop.is_set():
+                return
+            rt.executor.spin_once(timeout_sec=0.01)
+        settled = self.reset_time + float(self.values["setpoint_settle_s"])
+        while time.monotonic() < settled and not rt.stop.is_set():
+            rt.executor.spin_once(timeout_sec=max(0.0, settled - time.monotonic()))
+
+    def run_episode(self, n_ticks: int) -> dict[str, Any]:
+        """Run ticks 0..n_ticks-1 from the reset state; return the episode statistics.
+
+        The statistics (also the JSON message of ``run_episode``): ``success``, ``reason``,
+        ``ticks``, ``late_ticks`` (drive not the answer to the previous tick), ``overrun_ticks``
+        (woken later than ``late_threshold_s``), ``resends`` (lockstep), ``wall_time_s``,
+        ``dt_s``, ``mode``, and ``lateness_us``, ``period_jitter_us``, ``loop_latency_us``
+        (``{p50, p99, max, n}`` in microseconds).
+        """
+        rt = self.runtime
+        if rt is None:
+            raise RuntimeError("run_episode needs the runtime of run_nodes")
+        self._wait_for_drive_publisher()
+        cap = n_ticks if n_ticks < 10_000_000 else 1_000_000
+        self.pub_time = np.full(cap, np.nan)
+        self.loop_latency = np.full(cap, np.nan)
+        self.lateness = np.full(cap, np.nan)
+        self.drive_tick = -1
+        self.drive_value = 0.0
+        self.drive_time = -math.inf
+        self.drives = {}
+        self._resend_cache = {}
+        self.running = True
+        self.counters["episodes"] += 1
+        # Sim time carries on from the last stamp, so /clock never runs backwards.
+        self.sim_offset_ns = self.last_stamp_ns + self.dt_ns
+        before = dict(self.counters)
+        t_start = time.perf_counter()
+        try:
+            if self.mode == "lockstep":
+                ticks, reason = self._lockstep(rt, n_ticks)
+            else:
+                ticks, reason = self._realtime(rt, n_ticks)
+        finally:
+            self.running = False
+        wall = time.perf_counter() - t_start
+        n = min(ticks, cap)
+        wake = self.lateness[:n]
+        stats: dict[str, Any] = {
+            "success": reason == "",
+            "reason": reason,
+            "mode": self.mode,
+            "dt_s": self.dt_s,
+            "ticks": ticks,
+            "wall_time_s": wall,
+            "speed_x_realtime": (ticks * self.dt_s / wall) if wall > 0 else math.nan,
+        }
+        for key in (
+            "late_ticks",
+            "overrun_ticks",
+            "resends",
+            "rejected_drives",
+            "stale_drives",
+            "limit_ticks",
+            "limit_hits",
+        ):
+            stats[key] = self.counters[key] - before[key]
+        stats["lateness_us"] = percentiles_us(wake)
+        stats["period_jitter_us"] = percentiles_us(np.abs(np.diff(wake)))
+        stats["loop_latency_us"] = percentiles_us(self.loop_latency[:n])
+        self.last_stats = stats
+        if reason:
+            self.get_logger().error(f"episode ended early at tick {ticks}: {reason}")
+        return stats
+
+    def _lockstep(self, rt: NodeRuntime, n_ticks: int) -> tuple[int, str]:
+        depth = int(self.values["lockstep_pipeline"])
+        for j in range(n_ticks):
+            if rt.stop.is_set():
+                return j, "stopped (SIGINT/SIGTERM)"
+            self._sample_and_publish(j)
+            self.counters["ticks"] += 1
+            # x_{j+1} = step(x_j, d_{j-1}); with depth 1 also wait for d_j before tick j+1.
+            reason = self._wait_for_drive(rt, j + 1 - depth, j)
+            if reason:
+                return j + 1, reason
+            self._advance(self.drives.get(j - 1, 0.0) if j > 0 else 0.0)
+            self.tick = j + 1
+        reason = self._wait_for_drive(rt, n_ticks - 1, n_ticks - 1)  # every tick answered
+        return n_ticks, reason
+
+    def _wait_for_drive(self, rt: NodeRuntime, k: int, newest: int) -> str:
+        """Spin until the drive of tick ``k`` is in; resend unanswered ticks up to ``newest``."""
+        if k < 0 or k in self.drives:
+            return ""
+        resend_s = float(self.values["lockstep_resend_s"])
+        stall_s = float(self.values["lockstep_stall_s"])
+        spin = rt.executor.spin_once
+        t_wait = time.perf_counter()
+        next_resend = t_wait + resend_s
+        while k not in self.drives:
+            now = time.perf_counter()
+            if now >= next_resend:
+                if now - t_wait > stall_s:
+                    return (
+                        f"no motor_drive for tick {k} after {stall_s} s (are the amplifier and "
+                        "the controller running?)"
+                    )
+                if rt.stop.is_set():
+                    return "stopped (SIGINT/SIGTERM)"
+                for t in range(k, newest + 1):
+                    if t not in self.drives:
+                        self.counters["resends"] += 1
+                        self._publish_cached(t)
+                next_resend = now + resend_s
+            spin(timeout_sec=min(next_resend - now, 0.05))
+        return ""
+
+    def _realtime(self, rt: NodeRuntime, n_ticks: int) -> tuple[int, str]:
+        dt = self.dt_s
+        margin = float(self.values["spin_margin_s"])
+        drive_timeout = float(self.values["drive_timeout_s"])
+        threshold = float(self.values["late_threshold_s"])
+        spin = rt.executor.spin_once
+        clock = time.perf_counter
+        t0 = clock() + float(self.values["start_delay_s"])
+        for j in range(n_ticks):
+            deadline = t0 + j * dt
+            while True:
+                remaining = deadline - clock()
+                if remaining <= margin:
+                    break
+                spin(timeout_sec=remaining - margin)
+            if rt.stop.is_set():
+                return j, "stopped (SIGINT/SIGTERM)"
+            while clock() < deadline:
+                pass
+            woke = clock()
+            late = woke - deadline
+            if j < self.lateness.size:
+                self.lateness[j] = late
+            if late > threshold:
+                self.counters["overrun_ticks"] += 1
+            # Latch the newest drive: it should answer tick j-1.
+            if j > 0 and self.drive_tick != j - 1:
+                self.counters["late_ticks"] += 1
+            drive = self.drive_value if woke - self.drive_time <= drive_timeout else 0.0
+            self._sample_and_publish(j)
+            self._advance(drive)
+            self.tick = j + 1
+            self.counters["ticks"] += 1
+        return n_ticks, ""
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        s = self.last_stats
+        values: dict[str, Any] = dict(self.counters)
+        values.update(
+            {
+                "mode": self.mode,
+                "running": self.running,
+                "tick": self.tick,
+                "limit_low": self.limit_state[0],
+                "limit_high": self.limit_state[1],
+            }
+        )
+        for key in ("lateness_us", "loop_latency_us", "period_jitter_us"):
+            if key in s:
+                for stat in ("p50", "p99", "max"):
+                    values[f"last_episode_{key}_{stat}"] = f"{s[key][stat]:.1f}"
+        level = DiagnosticStatus.OK
+        message = "episode running" if self.running else "idle"
+        if any(self.limit_state):
+            level = DiagnosticStatus.WARN
+            message = "limit switch hit: hub at the hard stop"
+        elif self.counters["rejected_drives"]:
+            level = DiagnosticStatus.WARN
+            message = f"{self.counters['rejected_drives']} bad drives rejected (held zero)"
+        status = diagnostic_status(f"{self.get_fully_qualified_name()}", level, message, values)
+        self.pub_diag.publish(
+            DiagnosticArray(
+                header=self._header_stamp(self.get_clock().now().nanoseconds), status=[status]
+            )
+        )
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run flexlink_sim plant``: run the plant node until Ctrl-C/SIGTERM."""
+    return run_nodes([PlantNode], args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
