@@ -1,0 +1,74 @@
+"""Amplifier model (Table 3.4) and the watchdog."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from flexlink_sim.amplifier import Amplifier, AmplifierError, Watchdog
+from flexlink_sim.params import AmplifierParams, load_preset
+
+
+@pytest.fixture(scope="module")
+def amp_params() -> AmplifierParams:
+    return load_preset("link2").amplifier
+
+
+def test_current_mode_gain_and_peak_clip(amp_params: AmplifierParams) -> None:
+    amp = Amplifier(amp_params, "current", batch=4)
+    out = amp.apply(np.array([1.0, -4.0, 12.0, -20.0]))
+    np.testing.assert_allclose(out.current_a, [0.5, -2.0, 5.0, -5.0])
+    np.testing.assert_array_equal(out.drive, out.current_a)
+    np.testing.assert_array_equal(out.saturated, [False, False, True, True])
+    np.testing.assert_array_equal(out.voltage_v, 0.0)
+
+
+def test_i2t_foldback_timing(amp_params: AmplifierParams) -> None:
+    # constant 5 A from cold: s(t) = 25 (1 - exp(-t/tau)) crosses 3^2 at t = -tau ln(1 - 9/25)
+    amp = Amplifier(amp_params, "current", dt_s=1e-3)
+    tau = amp_params.thermal_time_constant_s
+    t_fold = -tau * math.log(1 - 9 / 25)
+    currents = np.array([amp.apply(10.0).current_a[0] for _ in range(1000)])
+    first_limited = int(np.argmax(currents < 5.0))
+    assert first_limited * 1e-3 == pytest.approx(t_fold, abs=2e-3)
+    # after fold-back the RMS settles at the continuous rating
+    tail = np.array([amp.apply(10.0).current_a[0] for _ in range(3000)])
+    assert np.sqrt(np.mean(tail**2)) == pytest.approx(3.0, rel=0.02)
+    amp.reset()
+    assert amp.apply(10.0).current_a[0] == 5.0
+
+
+def test_voltage_mode(amp_params: AmplifierParams) -> None:
+    amp = Amplifier(amp_params, "voltage", batch=3)
+    out = amp.apply(np.array([1.0, 10.0, -11.0]))
+    np.testing.assert_allclose(out.voltage_v, [2.8, 28.0, -28.0])
+    np.testing.assert_array_equal(out.saturated, [False, False, True])
+    np.testing.assert_array_equal(out.current_a, 0.0)
+
+
+def test_bad_and_disabled_commands(amp_params: AmplifierParams) -> None:
+    amp = Amplifier(amp_params, "current", batch=3)
+    out = amp.apply(np.array([np.nan, np.inf, 2.0]), enabled=np.array([True, True, False]))
+    np.testing.assert_array_equal(out.drive, [0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(out.bad_command, [True, True, False])
+    amp.apply(np.array([np.nan, 1.0, 1.0]))
+    np.testing.assert_array_equal(amp.bad_command_count, [2, 1, 0])
+    with pytest.raises(AmplifierError, match="shape"):
+        amp.apply(np.zeros(2))
+    with pytest.raises(AmplifierError, match="mode"):
+        Amplifier(amp_params, "torque")  # type: ignore[arg-type]
+
+
+def test_watchdog() -> None:
+    dog = Watchdog(0.05)
+    assert dog.expired(0.0)
+    dog.feed(1.0)
+    assert not dog.expired(1.049)
+    assert dog.expired(1.0501)
+    dog.reset()
+    assert dog.expired(1.0)
+    with pytest.raises(AmplifierError, match="timeout_s"):
+        Watchdog(0.0)
+    with pytest.raises(AmplifierError, match="finite"):
+        dog.feed(math.nan)

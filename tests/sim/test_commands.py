@@ -1,0 +1,93 @@
+"""`flexlink modes` and `flexlink simulate` through the real command line entry point."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from flexlink_bringup.cli import main
+
+
+def _json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_modes_clamped_free_textbook(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _json(
+        capsys,
+        [
+            "modes",
+            "--preset",
+            "link2",
+            "--model",
+            "amm",
+            "--modes",
+            "3",
+            "--boundary",
+            "clamped",
+            "--no-payload",
+            "--json",
+        ],
+    )
+    np.testing.assert_allclose(out["beta_L"], [1.875104, 4.694091, 7.854757], atol=1e-5)
+    f_expected = (
+        (np.array(out["beta_L"]) / out["length"]) ** 2
+        * np.sqrt(out["EI"] / out["rho_A"])
+        / (2 * np.pi)
+    )
+    np.testing.assert_allclose(out["frequencies_hz"], f_expected, rtol=1e-12)
+    assert out["tip_mass"] == 0.0 and out["tip_inertia"] == 0.0
+    for key in ("EI", "rho_A", "length", "hub_inertia"):
+        assert isinstance(out[key], float)
+
+
+def test_modes_fem_hub_matches_amm_hub(capsys: pytest.CaptureFixture[str]) -> None:
+    amm = _json(capsys, ["modes", "--model", "amm", "--json"])
+    fem = _json(capsys, ["modes", "--model", "fem", "--elements", "12", "--json"])
+    assert "beta_L" not in fem
+    np.testing.assert_allclose(fem["frequencies_hz"][:2], amm["frequencies_hz"], rtol=1e-5)
+    assert amm["tip_mass"] == pytest.approx(0.105176)
+
+
+def test_modes_table_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["modes", "--preset", "link1"]) == 0
+    assert "beta L" in capsys.readouterr().out
+    assert main(["modes", "--modes", "0"]) == 2
+    assert "n_modes" in capsys.readouterr().err
+    assert main(["modes", "--preset", "nosuchlink"]) == 2
+
+
+def test_simulate_bangbang_writes_csv_and_pngs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = _json(
+        capsys,
+        [
+            "simulate",
+            "--preset",
+            "link1",
+            "--model",
+            "both",
+            "--duration",
+            "0.8",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ],
+    )
+    with (tmp_path / "bangbang.csv").open() as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 801
+    assert float(rows[100]["torque_nm"]) == 0.5 and float(rows[400]["torque_nm"]) == -0.5
+    assert float(rows[700]["torque_nm"]) == 0.0
+    # rigid-body check: after the symmetric pulse the hub is at rest near T (0.3)^2 / J_total
+    theta = float(rows[-1]["amm_hub_angle_rad"])
+    assert theta == pytest.approx(0.5 * 0.09 / 0.2338, rel=0.02)
+    assert abs(float(rows[-1]["fem_hub_angle_rad"]) - theta) < 1e-3
+    for name in ("hub_angle.png", "tip_deflection.png", "tip_position.png", "bangbang.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert out["models"] == ["amm", "fem"]
