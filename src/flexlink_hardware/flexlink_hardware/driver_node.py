@@ -41,7 +41,7 @@ from sensor_msgs.msg import JointState
 from flexlink_hardware.board import BoardBackend, BoardError, BoardWiring
 from flexlink_hardware.driver_core import ArmIO, DriverError, DriverSettings, Reading
 from flexlink_hardware.motion import HubMove, LimitHoming, MoveSettings
-from flexlink_msgs.msg import EncoderReading, MotorDrive, Setpoint, StrainGaugeReading
+from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
 __all__ = ["DRIVER_PARAMS", "DriverNode", "main"]
@@ -495,17 +495,18 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             msg.header.stamp = stamp
             msg.header.frame_id = "hub"
         clock = Clock(clock=stamp) if self.pub_clock is not None else None
-        self._cached = (clock, enc, sg, js, None)
-        self._publish_cached(j)
+        msgs = (clock, enc, sg, js, None)
+        if self.mode == "lockstep":  # the plant node's resend cache (lockstep_resend_s)
+            self._resend_cache[j] = msgs
+            self._resend_cache.pop(j - 4, None)
+        self._publish(j, msgs)
 
-    def _publish_cached(self, j: int) -> None:
-        cached = self._cached
-        if cached is None:
-            return
-        clock, enc, sg, js, _ = cached
+    def _publish(self, j: int, msgs: tuple[Any, ...], resend: bool = False) -> None:
+        """Publish tick j's readings (the plant's layout, without ground truth)."""
+        clock, enc, sg, js, _ = msgs
         if clock is not None and self.pub_clock is not None:
             self.pub_clock.publish(clock)
-        if j < self.pub_time.size:
+        if j < self.pub_time.size and not resend:
             self.pub_time[j] = time.perf_counter()
         self.pub_encoder.publish(enc)
         self.pub_strain.publish(sg)
@@ -517,12 +518,6 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             raise DriverError("no board connected")
         self.io.write_current(drive_value)
         self.io.advance()
-
-    def _on_drive(self, msg: MotorDrive) -> None:
-        value = float(msg.current_a)
-        if msg.mode == MotorDrive.MODE_CURRENT and not math.isfinite(value) and self.running:
-            self.counters["rejected_drives"] += 1
-        super()._on_drive(msg)
 
     def _publish_diagnostics(self) -> None:
         io = self.io
