@@ -21,15 +21,25 @@ from typing import Any
 import rclpy
 from ament_index_python.packages import get_package_prefix
 from diagnostic_msgs.msg import DiagnosticArray
-from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from flexlink_msgs.msg import EncoderReading, MotorDrive, Setpoint, StrainGaugeReading
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
 NAMESPACE = "/flexlink"
+
+#: The probe buffers bursts (a Python subscriber on a loaded 2-core machine falls behind at
+#: 3 kHz of messages): best effort like the sensor QoS, but a deep history.
+PROBE_QOS = QoSProfile(
+    depth=500,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def param_args(params: dict[str, Any]) -> list[str]:
@@ -98,22 +108,27 @@ class FakeAmplifier(Node):
         self.rec = Recorded()
         self.drive_fn: Callable[[int], float | None] = lambda j: 0.0
         self.pub = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
-        self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
-        self.create_subscription(
-            StrainGaugeReading, "strain_gauge", self.rec.strain.append, SENSOR_QOS
-        )
-        self.create_subscription(
-            JointState, "joint_states", self.rec.joint.append, SENSOR_QOS
-        )
-        self.create_subscription(
-            Setpoint, "setpoint", self.rec.setpoints.append, LATCHED_QOS
-        )
-        self.create_subscription(
-            DiagnosticArray, "/diagnostics", self.rec.diagnostics.append, 10
-        )
+        self.create_subscription(EncoderReading, "encoder", self._on_encoder, PROBE_QOS)
+        self.create_subscription(StrainGaugeReading, "strain_gauge", self._on_strain, PROBE_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint, PROBE_QOS)
+        self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         base = f"{NAMESPACE}/{plant_node}"
         self.reset_cli = self.create_client(ResetEpisode, f"{base}/reset_episode")
         self.run_cli = self.create_client(RunEpisode, f"{base}/run_episode")
+
+    # self.rec is replaced per episode: look it up at call time
+    def _on_strain(self, msg: StrainGaugeReading) -> None:
+        self.rec.strain.append(msg)
+
+    def _on_joint(self, msg: JointState) -> None:
+        self.rec.joint.append(msg)
+
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        self.rec.setpoints.append(msg)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self.rec.diagnostics.append(msg)
 
     def _on_encoder(self, msg: EncoderReading) -> None:
         self.rec.encoder.append(msg)

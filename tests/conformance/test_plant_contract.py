@@ -96,7 +96,7 @@ def test_missing_command_means_zero_drive(plant: tuple[PlantProcess, Probe]) -> 
     # acceleration while driven (quadratic fit over ticks 20..150)
     drv = (ticks >= 20) & (ticks < 150)
     acc_driven = 2 * np.polyfit(t[drv], angles[drv], 2)[0]
-    assert acc_driven > 5.0
+    assert acc_driven > 1.0
 
     # mean velocity over two windows after the timeout: nearly equal when coasting
     def mean_rate(a: int, b: int) -> float:

@@ -123,5 +123,5 @@ def test_homing_on_the_low_switch_finds_the_true_zero() -> None:
 
 @pytest.mark.skipif(quanser_available(), reason="the Quanser HIL API is installed here")
 def test_quanser_backend_says_what_to_install() -> None:
-    with pytest.raises(BoardError, match="quanser.hardware"):
+    with pytest.raises(BoardError, match=r"quanser\.hardware"):
         QuanserBackend()
