@@ -7,6 +7,7 @@ and must get back exactly the values the publisher sent, tick by tick.
 from __future__ import annotations
 
 import asyncio
+import os
 import time
 from typing import Any
 
@@ -212,3 +213,14 @@ def test_subscription_qos_matches_every_publisher() -> None:
         qos = subscription_qos(reliable, transient)
         assert qos.reliability == ReliabilityPolicy.BEST_EFFORT
         assert qos.durability == DurabilityPolicy.VOLATILE
+
+
+def test_bridge_threads_yield_to_the_graph(bridge: tuple[int, Any]) -> None:
+    _port, proc = bridge
+
+    def nice_values() -> list[int]:
+        tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
+        return [os.getpriority(os.PRIO_PROCESS, tid) for tid in tids]
+
+    wait_for(lambda: min(nice_values()) >= 10, timeout_s=10)
+    assert len(nice_values()) > 1  # DDS, executor and WebSocket threads, all of them

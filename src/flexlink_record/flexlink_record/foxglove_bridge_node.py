@@ -10,6 +10,8 @@ Cost control, so the 1 kHz loop is not slowed down:
 * a ROS subscription exists only while a Foxglove client is subscribed to that topic's channel;
 * subscriptions are ``raw=True`` (no deserialization in Python) and best effort unless every
   publisher is reliable and transient local (latched topics such as ``setpoint``);
+* every thread of the bridge runs at niceness ``nice`` (10): under CPU load the plant, amplifier
+  and controller get the processor first;
 * each client has a bounded backlog (``message_backlog``): a slow client loses its oldest
   messages, nothing queues without bound and no publisher ever waits for the bridge.
 """
@@ -17,6 +19,7 @@ Cost control, so the 1 kHz loop is not slowed down:
 from __future__ import annotations
 
 import importlib
+import os
 import threading
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -46,7 +49,7 @@ from flexlink_record.foxglove_bridge import (
     to_foxglove_parameter,
 )
 
-__all__ = ["PARAMS", "FoxgloveBridgeNode", "main", "subscription_qos"]
+__all__ = ["PARAMS", "FoxgloveBridgeNode", "lower_priority", "main", "subscription_qos"]
 
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -73,7 +76,35 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "topic_prefix", "", "bridge only topics whose name starts with this (empty = all)",
     ),
+    ParamSpec(
+        "nice", 10, "niceness of every bridge thread: under CPU load the 1 kHz graph goes first",
+        low=0, high=19, read_only=True,
+    ),
 )  # fmt: skip
+
+
+def lower_priority(nice: int) -> int:
+    """Set the niceness of every thread of this process to at least ``nice``; return how many.
+
+    Linux keeps a niceness per thread (the DDS, executor and WebSocket server threads were
+    created before this call), so each task in ``/proc/self/task`` is set. Elsewhere only the
+    calling thread changes. Never raises: a refused change leaves the thread as it was.
+    """
+    if nice <= 0:
+        return 0
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    changed = 0
+    for tid in tids:
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) < nice:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+            changed += 1
+        except OSError:
+            continue
+    return changed
 
 
 def _message_class(msgtype: str) -> Any:
@@ -175,6 +206,7 @@ class FoxgloveBridgeNode(Node):
             message_backlog=int(self._values["message_backlog"]),
         )
         self._timer = self.create_timer(float(self._values["discovery_period_s"]), self._on_timer)
+        lower_priority(int(self._values["nice"]))
         self.get_logger().info(
             f"Foxglove WebSocket server on ws://{self._values['host']}:{self._server.port}"
         )
