@@ -226,7 +226,7 @@ class BagReader:
                 raise BagReadError(f"bag {self.path} has no topic {missing[0]!r} (has: {have})")
         try:
             for schema, channel, message in self._reader.iter_messages(
-                topics=wanted, start_time=start_ns, end_time=end_ns, log_time_order=True
+                topics=wanted, starting_at=start_ns, ending_before=end_ns, log_time_order=True
             ):
                 yield BagMessage(
                     channel.topic,

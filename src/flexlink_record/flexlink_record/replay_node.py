@@ -55,6 +55,10 @@ REPLAY_PARAMS: tuple[ParamSpec, ...] = (
               0.0, 3600.0, read_only=True),
 )  # fmt: skip
 
+#: Busy-wait this long before each message [s]: absorbs the sleep wake-up latency of a loaded
+#: machine (a shorter spin measured p99 ~1.1 ms late here with other processes running).
+_SPIN_S = 1.5e-3
+
 _RELIABILITY = {
     "reliable": ReliabilityPolicy.RELIABLE,
     "best_effort": ReliabilityPolicy.BEST_EFFORT,
@@ -134,7 +138,7 @@ class ReplayNode(Node):
                     )
                 if stop.is_set():
                     return
-                wait_until(deadline)
+                wait_until(deadline, spin_s=_SPIN_S)
                 if self.clock_pub is not None and message.log_time_ns - last_clock >= period_ns:
                     clock = Clock()
                     clock.clock.sec, clock.clock.nanosec = divmod(
