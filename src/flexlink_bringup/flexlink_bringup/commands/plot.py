@@ -104,7 +104,7 @@ def main(args: argparse.Namespace) -> int:
             raise CommandError("--live --out needs --duration S (seconds to record)")
         data = collect_live(args.duration, namespace=args.namespace,
                             time_source=args.time_source, wait_s=args.wait)  # fmt: skip
-        title = args.title or f"flexlink live: {args.namespace}, {args.duration:g} s"
+        title = args.title or f"flexlink live: {args.namespace}, {args.duration:g} s wall clock"
     if args.out is not None:
         path = save_png(render(data, title=title), args.out)
         print(f"wrote {path} ({data.messages} messages, signals: {', '.join(data.present())})")
