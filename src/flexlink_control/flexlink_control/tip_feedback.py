@@ -3,12 +3,17 @@
 ``u = -Kp (theta - theta_des) - Kd theta_dot - Kf y_dot``, clipped to ``+-output_limit_v``.
 
 The rates come from first-order derivative filters ``D(s) = s w_c / (s + w_c)`` on the encoder
-angle and on the calibrated strain-gauge deflection (``w_c = 2 pi derivative_cutoff_hz``).
-Each filter is written as ``D(s) = w_c - w_c^2 / (s + w_c)``: a low-pass state ``z`` with
-``z_dot = w_c (v - z)``, discretized exactly with a zero-order hold on the input
-(``z_{k+1} = a z_k + (1 - a) v_k``, ``a = exp(-w_c dt)``), and the rate output
-``w_c (v_k - z_k)``. So ``D(z) = w_c (z - 1) / (z - a)``; for a step input the output samples
-are exactly ``w_c exp(-w_c t_k)``, the continuous step response.
+angle and on the calibrated strain-gauge deflection (``w_c = 2 pi derivative_cutoff_hz``),
+each a first-order recursion ``r_k = b0 v_k + b1 v_{k-1} - a1 r_{k-1}``:
+
+* ``discretization="tustin"`` (default): bilinear transform ``s = (2/T)(z-1)/(z+1)``,
+  ``b0 = -b1 = w_c (2/T) / (2/T + w_c)``, ``a1 = -(2/T - w_c) / (2/T + w_c)``. Its rate gain at
+  low frequency is exactly 1 (a ramp of slope s reads s in steady state), so ``Kd`` and ``Kf``
+  mean what they mean in continuous time.
+* ``discretization="zoh"``: step invariant (zero-order hold on the input),
+  ``D(z) = w_c (z - 1) / (z - a)``, ``a = exp(-w_c T)``: a step gives exactly the samples
+  ``w_c exp(-w_c t_k)``, but a ramp of slope s reads ``s w_c T / (1 - a)`` (1.165 s at 50 Hz,
+  1 kHz).
 
 Array layout: every per-plant quantity has shape ``(B,)``.
 """
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +79,8 @@ class TipFeedbackController:
         Output clip ``+-limit`` [V] (the Q8 DAC range, 10 V).
     batch : int
         Number of plants ``B``.
+    discretization : {"tustin", "zoh"}
+        Derivative-filter discretization (module docstring).
 
     Attributes
     ----------
@@ -87,6 +95,8 @@ class TipFeedbackController:
         derivative_cutoff_hz: float = 50.0,
         output_limit_v: float = 10.0,
         batch: int = 1,
+        *,
+        discretization: Literal["tustin", "zoh"] = "tustin",
     ) -> None:
         if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
             raise ControlError(f"batch must be an integer >= 1, got {batch!r}")
@@ -101,10 +111,19 @@ class TipFeedbackController:
         self.dt_s = float(dt_s)
         self.derivative_cutoff_hz = float(derivative_cutoff_hz)
         self.output_limit_v = float(output_limit_v)
-        self._wc = 2.0 * math.pi * self.derivative_cutoff_hz
-        self._a = math.exp(-self._wc * self.dt_s)
-        self._z_theta = np.zeros(self.batch)
-        self._z_y = np.zeros(self.batch)
+        if discretization not in ("tustin", "zoh"):
+            raise ControlError(f"discretization must be 'tustin' or 'zoh', got {discretization!r}")
+        self.discretization = discretization
+        wc = 2.0 * math.pi * self.derivative_cutoff_hz
+        if discretization == "zoh":
+            self._b0 = wc
+            self._a1 = -math.exp(-wc * self.dt_s)
+        else:
+            k = 2.0 / self.dt_s
+            self._b0 = wc * k / (k + wc)
+            self._a1 = -(k - wc) / (k + wc)
+        self._prev_theta = np.zeros(self.batch)
+        self._prev_y = np.zeros(self.batch)
         self.hub_rate_rad_s = np.zeros(self.batch)
         self.tip_rate_m_s = np.zeros(self.batch)
         self.set_gains(gains)
@@ -132,13 +151,21 @@ class TipFeedbackController:
     def reset(
         self, hub_angle_rad: float | FloatArray = 0.0, tip_deflection_m: float | FloatArray = 0.0
     ) -> None:
-        """Set the filters to rest at the given readings (zero rates, no derivative kick)."""
+        """Set the filters to rest at the given readings (zero rates, no derivative kick).
+
+        Parameters
+        ----------
+        hub_angle_rad : float or ndarray, shape (B,)
+            Reading the hub-angle filter rests on [rad].
+        tip_deflection_m : float or ndarray, shape (B,)
+            Reading the tip-deflection filter rests on [m].
+        """
         theta = np.broadcast_to(np.asarray(hub_angle_rad, dtype=float), (self.batch,))
         y = np.broadcast_to(np.asarray(tip_deflection_m, dtype=float), (self.batch,))
         _finite("hub_angle_rad", theta)
         _finite("tip_deflection_m", y)
-        self._z_theta[:] = theta
-        self._z_y[:] = y
+        self._prev_theta[:] = theta
+        self._prev_y[:] = y
         self.hub_rate_rad_s[:] = 0.0
         self.tip_rate_m_s[:] = 0.0
 
@@ -175,15 +202,15 @@ class TipFeedbackController:
             _finite("hub_angle_rad", theta)
             _finite("tip_deflection_m", y)
             _finite("setpoint_rad", sp)
-        wc = self._wc
-        np.multiply(wc, theta - self._z_theta, out=self.hub_rate_rad_s)
-        np.multiply(wc, y - self._z_y, out=self.tip_rate_m_s)
+        b0, a1 = self._b0, self._a1
+        # r_k = b0 (v_k - v_{k-1}) - a1 r_{k-1}
+        self.hub_rate_rad_s *= -a1
+        self.hub_rate_rad_s += b0 * (theta - self._prev_theta)
+        self.tip_rate_m_s *= -a1
+        self.tip_rate_m_s += b0 * (y - self._prev_y)
+        self._prev_theta[:] = theta
+        self._prev_y[:] = y
         u = -self._kp * (theta - sp) - self._kd * self.hub_rate_rad_s
         u -= self._kf * self.tip_rate_m_s
-        a = self._a
-        self._z_theta *= a
-        self._z_theta += (1.0 - a) * theta
-        self._z_y *= a
-        self._z_y += (1.0 - a) * y
         lim = self.output_limit_v
         return np.clip(u, -lim, lim)
