@@ -10,7 +10,8 @@ then scores the measured tip position ``L * encoder angle + strain-gauge deflect
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from functools import lru_cache
+from typing import Any, Literal
 
 import numpy as np
 from flexlink_control.episode import simulate_episode
@@ -26,6 +27,22 @@ from flexlink_tuning.scoring import score_episode
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 
 __all__ = ["BatchBackend"]
+
+
+@lru_cache(maxsize=8)
+def _plant(preset: str, model: Literal["amm", "fem"], dt_s: float, batch: int) -> Plant:
+    """Return a noise-free plant of ``batch`` arms, built once per process and shape.
+
+    Reusing it is safe: ``simulate_episode`` starts every episode from ``initial_state`` and a
+    noise-free plant holds no other state between episodes.
+    """
+    return Plant(
+        load_preset(preset),
+        ModelConfig(model=model),
+        dt_s=dt_s,
+        batch=batch,
+        noise_seed=None,
+    )
 
 
 @dataclass(frozen=True)
@@ -63,8 +80,8 @@ class BatchBackend:
             raise TuningError(f"gains must be finite, got {g[~np.isfinite(g).all(1)][0]}")
         n = g.shape[0]
         ep = self.episode
-        params = self.params()
-        plant = Plant(params, ModelConfig(model=ep.model), dt_s=ep.dt_s, batch=n, noise_seed=None)
+        plant = _plant(ep.preset, ep.model, ep.dt_s, n)
+        params = plant.params
         ctrl = TipFeedbackController(
             TipFeedbackGains(kp=g[:, 0].copy(), kd=g[:, 1].copy(), kf=g[:, 2].copy()),
             dt_s=ep.dt_s,

@@ -1,0 +1,368 @@
+"""Tuning benchmark: speed of the batch backend, GA/BFO against library optimizers, thesis gains.
+
+Prints one JSON object (``python bench/tuning.py [--seeds 5] [--budget 2500] [--graph]``):
+
+- ``speed``: the thesis' full GA budget (50 x 100 episodes of 2 s at 1 kHz) on the batch backend
+  as the GA calls it (100 batches of 50), beside ``scipy.signal.dlsim`` stepping each episode of
+  the same discrete plant model on its own (open loop, driven by the drive sequence the batch run
+  recorded, so the same model and the same input; measured on ``--dlsim-episodes`` episodes and
+  scaled to 5000), and ``Plant.step`` alone batched; where the time of one tick goes (cProfile);
+  with ``--graph`` the lockstep node graph as a multiple of real time.
+- ``comparison``: the thesis GA and BFO against pygad's GA, scipy's differential_evolution and
+  nevergrad's NGOpt on the same fitness (eq. 4.2, batch backend) and the same evaluation budget,
+  ``--seeds`` seeds each: best fitness, evaluations to come within 1 % of the best found by any
+  run, wall time.
+- ``thesis_gains``: the thesis' GA and BFO gains scored on the same fitness, with their Table 4.1
+  metrics (measured tip position and hub angle) beside the thesis' table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import os
+import pstats
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.signal
+from flexlink_tuning.batch import BatchBackend
+from flexlink_tuning.bfo import BacterialForaging
+from flexlink_tuning.core import THESIS_BOUNDS, run
+from flexlink_tuning.ga import GeneticAlgorithm
+from flexlink_tuning.metrics import step_metrics
+from flexlink_tuning.outputs import jsonable
+from flexlink_tuning.settings import load_tuning_settings
+from scipy.optimize import differential_evolution
+
+THESIS_GAINS = {"ga": [17.9569, 3.9904, 1.2505], "bfo": [17.3955, 1.8010, 17.6588]}
+THESIS_TABLE_4_1 = {  # experimental Table 4.1 (tip), times [s], overshoot [%]
+    "ga": {
+        "settling_time_s": 0.95,
+        "rise_time_s": 1.3,
+        "peak_time_s": 1.5,
+        "overshoot_pct": 0.91,
+        "steady_state_error": 0.0,
+    },
+    "bfo": {
+        "settling_time_s": 0.4,
+        "rise_time_s": 0.38,
+        "peak_time_s": 0.41,
+        "overshoot_pct": 0.45,
+        "steady_state_error": 0.0,
+    },
+}
+LO = np.array([b[0] for b in THESIS_BOUNDS])
+HI = np.array([b[1] for b in THESIS_BOUNDS])
+
+
+class Tracker:
+    """Counts evaluations and keeps the best-so-far trace of one optimizer run."""
+
+    def __init__(self, backend: BatchBackend, budget: int) -> None:
+        self.backend, self.budget = backend, budget
+        self.evals, self.best = 0, np.inf
+        self.best_x: list[float] = []
+        self.trace: list[tuple[int, float]] = []
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.clip(np.atleast_2d(np.asarray(x, dtype=float)), LO, HI)
+        f = self.backend(x)
+        self.evals += len(f)
+        k = int(np.argmin(f))
+        if f[k] < self.best:
+            self.best, self.best_x = float(f[k]), x[k].tolist()
+        self.trace.append((self.evals, self.best))
+        return f
+
+
+def run_ours(method: str, tr: Tracker, seed: int, settings: Any) -> None:
+    opt = (
+        GeneticAlgorithm(settings.ga, seed=seed)
+        if method == "ga"
+        else BacterialForaging(settings.bfo, seed=seed)
+    )
+    run(opt, tr, budget=tr.budget)
+
+
+def run_pygad(tr: Tracker, seed: int) -> None:
+    import pygad  # noqa: PLC0415
+
+    def fitness(_ga: Any, sols: Any, _idx: Any) -> list[float]:
+        return list(-tr(np.asarray(sols)))
+
+    ga = pygad.GA(
+        num_generations=tr.budget // 50 - 1,
+        num_parents_mating=25,
+        sol_per_pop=50,
+        num_genes=3,
+        fitness_func=fitness,
+        fitness_batch_size=50,
+        gene_space=[{"low": lo, "high": hi} for lo, hi in THESIS_BOUNDS],
+        random_seed=seed,
+        suppress_warnings=True,
+        save_solutions=False,
+    )
+    ga.run()
+
+
+def run_de(tr: Tracker, seed: int) -> None:
+    pop = 17  # x 3 parameters = 51 per generation
+    differential_evolution(
+        lambda x: tr(np.asarray(x).T),
+        list(THESIS_BOUNDS),
+        popsize=pop,
+        maxiter=max(1, (tr.budget - 51) // 51),
+        seed=seed,
+        polish=False,
+        tol=0.0,
+        vectorized=True,
+        updating="deferred",
+    )
+
+
+def run_nevergrad(tr: Tracker, seed: int) -> None:
+    import nevergrad as ng  # noqa: PLC0415
+
+    param = ng.p.Array(shape=(3,)).set_bounds(LO, HI)
+    param.random_state = np.random.RandomState(seed)
+    opt = ng.optimizers.NGOpt(parametrization=param, budget=tr.budget, num_workers=50)
+    while tr.evals < tr.budget:
+        cands = [opt.ask() for _ in range(min(50, tr.budget - tr.evals))]
+        f = tr(np.array([c.value for c in cands]))
+        for c, v in zip(cands, f, strict=True):
+            opt.tell(c, float(v))
+
+
+def comparison(backend: BatchBackend, seeds: int, budget: int, settings: Any) -> dict[str, Any]:
+    runners = {
+        "thesis_ga": lambda tr, s: run_ours("ga", tr, s, settings),
+        "thesis_bfo": lambda tr, s: run_ours("bfo", tr, s, settings),
+        "pygad_ga": run_pygad,
+        "scipy_de": run_de,
+        "nevergrad_ngopt": run_nevergrad,
+    }
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in runners}
+    for name, fn in runners.items():
+        for seed in range(seeds):
+            tr = Tracker(backend, budget)
+            t0 = time.perf_counter()
+            fn(tr, seed)
+            runs[name].append(
+                {
+                    "seed": seed,
+                    "best_fitness": tr.best,
+                    "best_gains": tr.best_x,
+                    "evaluations": tr.evals,
+                    "wall_time_s": time.perf_counter() - t0,
+                    "trace": tr.trace,
+                }
+            )
+            print(
+                f"  {name} seed {seed}: F={tr.best:.6g} after {tr.evals} evals "
+                f"({runs[name][-1]['wall_time_s']:.1f} s)",
+                file=sys.stderr,
+            )
+    best = min(r["best_fitness"] for rs in runs.values() for r in rs)
+    out: dict[str, Any] = {"budget": budget, "seeds": seeds, "best_of_all": best, "methods": {}}
+    for name, rs in runs.items():
+        for r in rs:
+            hit = [e for e, b in r.pop("trace") if b <= 1.01 * best]
+            r["evals_to_1pct_of_best"] = hit[0] if hit else None
+        fs = np.array([r["best_fitness"] for r in rs])
+        reach = [r["evals_to_1pct_of_best"] for r in rs]
+        out["methods"][name] = {
+            "best_fitness_median": float(np.median(fs)),
+            "best_fitness_min": float(fs.min()),
+            "best_fitness_max": float(fs.max()),
+            "runs_within_1pct_of_best": sum(x is not None for x in reach),
+            "evals_to_1pct_median": (
+                float(np.median([x for x in reach if x is not None]))
+                if any(x is not None for x in reach)
+                else None
+            ),
+            "wall_time_s_median": float(np.median([r["wall_time_s"] for r in rs])),
+            "runs": rs,
+        }
+    return out
+
+
+def thesis_gains(backend: BatchBackend) -> dict[str, Any]:
+    g = np.array([THESIS_GAINS["ga"], THESIS_GAINS["bfo"]])
+    rec = backend.simulate(g)
+    f = backend.score(rec)
+    tip = rec.measured_tip_position_m
+    out: dict[str, Any] = {}
+    for k, name in enumerate(("ga", "bfo")):
+        out[name] = {
+            "gains": dict(zip(("kp", "kd", "kf"), THESIS_GAINS[name], strict=True)),
+            "fitness_m2s": float(f[k]),
+            "tip_metrics_ours": step_metrics(rec.time_s, tip[:, k], backend.target_m).as_dict(),
+            "hub_metrics_ours": step_metrics(
+                rec.time_s, rec.encoder_angle_rad[:, k], backend.episode.setpoint_rad
+            ).as_dict(),
+            "table_4_1_thesis": THESIS_TABLE_4_1[name],
+            "saturated_fraction": float(rec.saturated[:, k].mean()),
+        }
+    return out
+
+
+def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
+    rng = np.random.default_rng(0)
+    gens, pop = 100, 50
+    # 1) the thesis' GA budget as the GA calls it: 100 batches of 50 closed-loop episodes
+    t0 = time.perf_counter()
+    last = None
+    for _ in range(gens):
+        g = LO + rng.random((pop, 3)) * (HI - LO)
+        last = g
+        backend(g)
+    t_batch = time.perf_counter() - t0
+    # 2) dlsim: each episode on its own, open loop on the same discrete model, same drives
+    rec = backend.simulate(last)
+    plant = _plant(backend, pop)
+    Phi, Gamma = plant.discrete.Phi, plant.discrete.Gamma.reshape(-1, 1)
+    C = plant.model.hub_angle_row.reshape(1, -1)
+    sys_d = (Phi, Gamma, C, np.zeros((1, 1)), backend.episode.dt_s)
+    drives = np.vstack([np.zeros((1, pop)), rec.drive[:-1]])  # d_{j-1} acts over tick j
+    t0 = time.perf_counter()
+    errs = []
+    for i in range(dlsim_episodes):
+        k = i % pop
+        _, y, _ = scipy.signal.dlsim(sys_d, drives[:, k], x0=np.zeros(Phi.shape[0]))
+        if i < pop:
+            errs.append(float(np.max(np.abs(y[:, 0] - rec.hub_angle_rad[:, k]))))
+    t_dlsim = (time.perf_counter() - t0) / dlsim_episodes
+    # episodes that never hit a nonlinearity the linear dlsim model lacks (stops, compliance)
+    linear = ~(rec.limit_low | rec.limit_high).any(axis=0)
+    lin_err = [e for e, ok in zip(errs, linear, strict=False) if ok]
+    # 1b) throughput when the population is large: 5000 episodes in 10 batches of 500
+    t0 = time.perf_counter()
+    for _ in range(10):
+        backend(LO + rng.random((500, 3)) * (HI - LO))
+    t_big = time.perf_counter() - t0
+    # 3) Plant.step alone, batched (10 batches of 50, scaled to 100)
+    x = plant.initial_state(0.0)
+    t0 = time.perf_counter()
+    for _ in range(10):
+        x = plant.initial_state(0.0)
+        for j in range(rec.drive.shape[0]):
+            x = plant.step(x, drives[j])
+    t_step = (time.perf_counter() - t0) * gens / 10
+    # 4) where one tick of the batch backend goes
+    prof = cProfile.Profile()
+    prof.enable()
+    backend(last)
+    prof.disable()
+    st = pstats.Stats(prof)
+    ticks = rec.drive.shape[0]
+    per_tick = {}
+    for (file, _line, fn), (_cc, nc, tt, _ct, _callers) in st.stats.items():  # type: ignore[attr-defined]
+        us = tt / ticks * 1e6
+        if us >= 1.0 and nc >= ticks:  # per-tick functions only
+            per_tick[f"{Path(file).name}:{fn}"] = round(us, 1)
+    total_tick_us = st.total_tt / ticks * 1e6  # type: ignore[attr-defined]
+    n_ep = gens * pop
+    return {
+        "episodes": n_ep,
+        "batch_backend_budget_s": t_batch,
+        "target_budget_s": 3.0,
+        "dlsim_per_episode_s": t_dlsim,
+        "dlsim_episodes_measured": dlsim_episodes,
+        "dlsim_budget_s_scaled": t_dlsim * n_ep,
+        "speedup_vs_dlsim": t_dlsim * n_ep / t_batch,
+        "dlsim_reproduces_closed_loop_hub_angle_max_abs_err_rad": (
+            max(lin_err) if lin_err else None
+        ),
+        "dlsim_check_episodes": len(lin_err),
+        "batch_backend_5000_in_batches_of_500_s": t_big,
+        "plant_step_only_budget_s": t_step,
+        "n_states": int(Phi.shape[0]),
+        "profile_total_us_per_tick_B50": total_tick_us,
+        "profile_us_per_tick_B50": dict(sorted(per_tick.items(), key=lambda kv: -kv[1])[:12]),
+    }
+
+
+def _plant(backend: BatchBackend, batch: int) -> Any:
+    from flexlink_sim.model import ModelConfig  # noqa: PLC0415
+    from flexlink_sim.plant import Plant  # noqa: PLC0415
+
+    ep = backend.episode
+    return Plant(backend.params(), ModelConfig(model=ep.model), dt_s=ep.dt_s, batch=batch)
+
+
+def graph_speed(backend: BatchBackend, episodes: int) -> dict[str, Any]:
+    from flexlink_bringup.graph import (  # noqa: PLC0415
+        GraphOptions,
+        graph_processes,
+        params_files,
+        write_overrides,
+    )
+    from flexlink_bringup.launcher import Launcher  # noqa: PLC0415
+    from flexlink_tuning.graph import GraphBackend  # noqa: PLC0415
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ep = backend.episode
+    tmp = Path(tempfile.mkdtemp())
+    opts = GraphOptions(
+        mode="lockstep",
+        record=False,
+        preset=ep.preset,
+        model=ep.model,
+        params={"plant": {"noise_seed": -1}, "amplifier": {"preset": ep.preset}},
+    )
+    files = params_files(opts, write_overrides(opts, tmp / "overrides.yaml"))
+    g = np.array([THESIS_GAINS["ga"], THESIS_GAINS["bfo"], [5.0, 1.0, 1.0]])[:episodes]
+    with Launcher(graph_processes(opts, files)):
+        gb = GraphBackend(ep, backend.fitness, mode="lockstep")
+        try:
+            t0 = time.perf_counter()
+            f_graph = gb(g)
+            wall = time.perf_counter() - t0
+            ep_wall = gb.evaluator.episode_wall_s
+        finally:
+            gb.close()
+    f_batch = backend(g)
+    return {
+        "episodes": len(g),
+        "simulated_s": len(g) * ep.duration_s,
+        "wall_s_including_reset_and_params": wall,
+        "run_episode_wall_s": ep_wall,
+        "real_time_factor": len(g) * ep.duration_s / ep_wall,
+        "fitness_graph": f_graph.tolist(),
+        "fitness_batch": f_batch.tolist(),
+        "max_abs_diff": float(np.max(np.abs(f_graph - f_batch))),
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--budget", type=int, default=2500)
+    ap.add_argument("--dlsim-episodes", type=int, default=500)
+    ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")
+    ap.add_argument("--skip-comparison", action="store_true")
+    args = ap.parse_args()
+    settings = load_tuning_settings()
+    backend = BatchBackend(settings.episode, settings.fitness)
+    result: dict[str, Any] = {"bench": "tuning", "cpu_count": os.cpu_count()}
+    result["thesis_gains"] = thesis_gains(backend)
+    result["speed"] = speed(backend, args.dlsim_episodes)
+    if args.graph:
+        try:
+            result["graph"] = graph_speed(backend, 3)
+        except Exception as exc:  # report, do not hide the rest of the bench
+            result["graph"] = {"error": f"{type(exc).__name__}: {exc}"}
+    if not args.skip_comparison:
+        result["comparison"] = comparison(backend, args.seeds, args.budget, settings)
+    print(json.dumps(jsonable(result), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
