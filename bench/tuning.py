@@ -217,7 +217,7 @@ def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
     gens, pop = 100, 50
     # 1) the thesis' GA budget as the GA calls it: 100 batches of 50 closed-loop episodes
     t0 = time.perf_counter()
-    last = None
+    last = LO + rng.random((pop, 3)) * (HI - LO)
     for _ in range(gens):
         g = LO + rng.random((pop, 3)) * (HI - LO)
         last = g
