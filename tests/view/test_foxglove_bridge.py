@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import subprocess
 import time
 from typing import Any
 
@@ -27,6 +28,7 @@ from view_support import (
     SUBPROTOCOLS,
     FakePlant,
     FoxgloveClient,
+    bridge_executable,
     deflection_value,
     encoder_value,
     voltage_value,
@@ -224,3 +226,29 @@ def test_bridge_threads_yield_to_the_graph(bridge: tuple[int, Any]) -> None:
 
     wait_for(lambda: min(nice_values()) >= 10, timeout_s=10)
     assert len(nice_values()) > 1  # DDS, executor and WebSocket threads, all of them
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["-p", "port:=70000"], "port"),
+        (["-p", "message_backlog:=0"], "message_backlog"),
+    ],
+)
+def test_bad_parameters_exit_2_naming_the_value(extra: list[str], message: str) -> None:
+    proc = subprocess.run(
+        [str(bridge_executable()), "--ros-args", *extra],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_taken_port_exits_2_naming_it(bridge: tuple[int, Any]) -> None:
+    port, _proc = bridge
+    proc = subprocess.run(
+        [str(bridge_executable()), "--ros-args", "-p", f"port:={port}"],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert f"127.0.0.1:{port}" in proc.stderr and "Traceback" not in proc.stderr
