@@ -28,6 +28,13 @@ def _rate(plant: Plant, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def _per_call_us(fn, x, calls: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        fn(x)
+    return 1e6 * (time.perf_counter() - t0) / calls
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--preset", default="link2")
@@ -48,6 +55,9 @@ def main() -> None:
         r1.append(_rate(single, args.steps))
         rb.append(_rate(batch, args.steps))
     s1, sb = statistics.median(r1), statistics.median(rb)
+    x1 = single.initial_state(0.1)
+    sense_us = _per_call_us(single.sense, x1, args.steps // 4)
+    truth_us = _per_call_us(single.truth, x1, args.steps // 4)
     print(
         json.dumps(
             {
@@ -63,6 +73,8 @@ def main() -> None:
                 "batch_us_per_step": round(1e6 / sb, 3),
                 "batch_plant_steps_per_s": round(sb * args.batch),
                 "throughput_ratio_batch_vs_single": round(sb * args.batch / s1, 2),
+                "single_sense_us": round(sense_us, 3),
+                "single_truth_us": round(truth_us, 3),
                 "rounds": args.rounds,
                 "steps_per_round": args.steps,
                 "python": platform.python_version(),
