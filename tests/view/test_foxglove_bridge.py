@@ -16,6 +16,7 @@ import pytest
 import websockets
 from flexlink_record.foxglove_bridge import (
     BridgeError,
+    FoxgloveWatcher,
     parameter_name,
     split_parameter_name,
     to_foxglove_parameter,
@@ -31,6 +32,7 @@ from view_support import (
     bridge_executable,
     deflection_value,
     encoder_value,
+    free_port,
     voltage_value,
 )
 
@@ -252,3 +254,37 @@ def test_a_taken_port_exits_2_naming_it(bridge: tuple[int, Any]) -> None:
     )  # fmt: skip
     assert proc.returncode == 2
     assert f"127.0.0.1:{port}" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_watcher_subscribes_like_the_app_and_counts(
+    bridge: tuple[int, Any], plant: FakePlant
+) -> None:
+    port, _proc = bridge
+    with FoxgloveWatcher(port, topic_prefixes=(f"{NS}/",)) as watcher:
+        wait_for(lambda: plant.encoder.get_subscription_count() >= 1)
+        wait_for(lambda: plant.drive.get_subscription_count() >= 1)
+        for j in range(50):
+            plant.publish_tick(j)
+            time.sleep(0.002)
+        wait_for(lambda: watcher.per_topic.get(f"{NS}/encoder", 0) >= 45, timeout_s=10)
+        assert watcher.payload_bytes > 0
+        assert set(watcher.per_topic) <= {
+            f"{NS}/{t}"
+            for t in (
+                "encoder",
+                "strain_gauge",
+                "ground_truth",
+                "motor_voltage",
+                "motor_drive",
+                "setpoint",
+            )
+        }
+    wait_for(lambda: plant.encoder.get_subscription_count() == 0)  # disconnected: no cost
+
+
+def test_watcher_without_a_server_times_out_naming_the_url() -> None:
+    with (
+        pytest.raises(TimeoutError, match=r"ws://127.0.0.1:\d+"),
+        FoxgloveWatcher(free_port(), connect_timeout_s=0.5),
+    ):
+        pass

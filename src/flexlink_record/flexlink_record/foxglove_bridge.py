@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -35,6 +36,7 @@ __all__ = [
     "DEFAULT_PORT",
     "BridgeError",
     "BridgeListener",
+    "FoxgloveWatcher",
     "TopicChannels",
     "foxglove_layout",
     "from_foxglove_value",
@@ -423,3 +425,127 @@ def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
             "splitPercentage": 70,
         },
     }
+
+
+#: Subprotocols a client offers: the SDK's name first, then the original ws-protocol name.
+CLIENT_SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
+
+
+class FoxgloveWatcher:
+    """A Foxglove WebSocket client in a background thread that subscribes channels as they appear.
+
+    It stands in for the Foxglove app with a layout open (benchmarks, smoke checks): it subscribes
+    every advertised channel whose topic starts with one of ``topic_prefixes`` and counts what
+    arrives, without decoding. A context manager.
+
+    Parameters
+    ----------
+    port : int
+        The bridge's port.
+    host : str
+        The bridge's address.
+    topic_prefixes : sequence of str
+        Subscribe channels whose topic starts with one of these (all: ``("/",)``).
+    connect_timeout_s : float
+        How long :meth:`__enter__` waits for the connection and a first subscription [s].
+
+    Attributes
+    ----------
+    messages, payload_bytes : int
+        Message-data frames and their payload bytes received so far.
+    per_topic : dict of str to int
+        Messages per topic.
+    """
+
+    def __init__(
+        self,
+        port: int = DEFAULT_PORT,
+        *,
+        host: str = "127.0.0.1",
+        topic_prefixes: Sequence[str] = ("/",),
+        connect_timeout_s: float = 30.0,
+    ) -> None:
+        self.url = f"ws://{host}:{int(port)}"
+        self.topic_prefixes = tuple(topic_prefixes)
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.messages = 0
+        self.payload_bytes = 0
+        self.per_topic: dict[str, int] = {}
+        self._subscribed = threading.Event()
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="foxglove-watcher", daemon=True)
+
+    def __enter__(self) -> FoxgloveWatcher:
+        self._thread.start()
+        if not self._subscribed.wait(self.connect_timeout_s):
+            self.close()
+            why = f": {self._error}" if self._error else ""
+            raise TimeoutError(
+                f"no channel under {self.topic_prefixes} subscribed at {self.url} "
+                f"within {self.connect_timeout_s:g} s{why}"
+            )
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Disconnect and stop the thread."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        import asyncio  # noqa: PLC0415 (only the watcher needs it)
+
+        try:
+            asyncio.run(self._client())
+        except Exception as exc:  # reported by __enter__ (connect) or ignored at shutdown
+            self._error = exc
+
+    async def _client(self) -> None:
+        import asyncio  # noqa: PLC0415
+        import json  # noqa: PLC0415
+
+        import websockets  # noqa: PLC0415
+        from websockets.typing import Subprotocol  # noqa: PLC0415
+
+        deadline = time.monotonic() + self.connect_timeout_s
+        while True:
+            try:
+                protocols = [Subprotocol(p) for p in CLIENT_SUBPROTOCOLS]
+                ws = await websockets.connect(self.url, subprotocols=protocols)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.1)
+        topics: dict[int, str] = {}  # subscription id (= channel id) -> topic
+        async with ws:
+            while not self._stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, bytes):
+                    if frame and frame[0] == 0x01 and len(frame) >= 13:
+                        sub_id = int.from_bytes(frame[1:5], "little")
+                        topic = topics.get(sub_id, "?")
+                        self.messages += 1
+                        self.payload_bytes += len(frame) - 13
+                        self.per_topic[topic] = self.per_topic.get(topic, 0) + 1
+                    continue
+                op = json.loads(frame)
+                if op.get("op") != "advertise":
+                    continue
+                new = [
+                    ch for ch in op.get("channels", [])
+                    if ch["id"] not in topics and ch["topic"].startswith(self.topic_prefixes)
+                ]  # fmt: skip
+                if new:
+                    for ch in new:
+                        topics[ch["id"]] = ch["topic"]
+                    subs = [{"id": ch["id"], "channelId": ch["id"]} for ch in new]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    self._subscribed.set()
