@@ -1,0 +1,145 @@
+"""Graph backend and tuner node on a real lockstep node graph (plant, amplifier, controller).
+
+The same gains scored on the graph (encoder + strain gauge received by tick) and on the batch
+backend give the same fitness to numerical precision; the tuner node runs a small GA on the graph,
+publishes ``tuning_progress`` and writes gains whose batch fitness is the one it reported.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from flexlink_bringup.graph import GraphOptions, graph_processes, params_files, write_overrides
+from flexlink_bringup.launcher import Launcher, find_executable
+from flexlink_tuning.batch import BatchBackend
+from flexlink_tuning.graph import GraphBackend
+from flexlink_tuning.outputs import read_gains_yaml
+from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from flexlink_msgs.msg import TuningProgress
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[2]
+EPISODE = EpisodeSettings(preset="link2", model="amm", setpoint_rad=0.5, duration_s=0.8)
+FITNESS = FitnessSettings()
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    tmp = tmp_path_factory.mktemp("graph")
+    opts = GraphOptions(
+        mode="lockstep",
+        record=False,
+        preset="link2",
+        model="amm",
+        params={"plant": {"noise_seed": -1}, "amplifier": {"preset": "link2"}},
+    )
+    files = params_files(opts, write_overrides(opts, tmp / "overrides.yaml"))
+    with Launcher(
+        graph_processes(opts, files), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    ):
+        yield
+
+
+def test_graph_and_batch_give_the_same_fitness(graph: None) -> None:
+    gains = np.array([[17.9569, 3.9904, 1.2505], [17.3955, 1.8010, 17.6588], [3.0, 0.5, 8.0]])
+    backend = GraphBackend(EPISODE, FITNESS, mode="lockstep", timeout_s=60.0)
+    try:
+        f_graph = backend(gains)
+        episode = backend.evaluator.run_one(gains[0])
+    finally:
+        backend.close()
+    batch = BatchBackend(EPISODE, FITNESS)
+    rec = batch.simulate(gains)
+    f_batch = batch.score(rec)
+    np.testing.assert_allclose(f_graph, f_batch, rtol=1e-12, atol=1e-15)
+    # sample for sample: what the graph measured is what the offline simulator measured
+    np.testing.assert_array_equal(episode.encoder_angle_rad, rec.encoder_angle_rad[:, 0])
+    np.testing.assert_allclose(
+        episode.tip_deflection_m, rec.sg_tip_deflection_m[:, 0], rtol=0, atol=1e-15
+    )
+    assert episode.length_m == pytest.approx(0.22)
+    assert len(set(np.round(f_graph, 12))) == 3  # different gains, different scores
+
+
+def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
+    exe = find_executable("flexlink_tuning", "tuner")
+    assert exe is not None, "ros2 run flexlink_tuning tuner: not installed"
+    raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
+    raw["episode"].update(duration_s=EPISODE.duration_s)
+    raw["ga"].update(population=4, max_generations=2)
+    settings = tmp_path / "tuning.yaml"
+    settings.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "out"
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("progress_listener", context=context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+    got: list[TuningProgress] = []
+    qos = QoSProfile(
+        depth=10,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    node.create_subscription(TuningProgress, "/flexlink/tuning_progress", got.append, qos)
+    proc = subprocess.Popen(
+        [
+            str(exe),
+            "--ros-args",
+            "-r",
+            "__ns:=/flexlink",
+            "-p",
+            "method:=ga",
+            "-p",
+            "seed:=4",
+            "-p",
+            f"out_dir:={out}",
+            "-p",
+            f"settings:={settings}",
+            "-p",
+            "timeout_s:=60.0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=dict(os.environ),
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while proc.poll() is None and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+        log = proc.communicate(timeout=20)[0]
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert proc.returncode == 0, log
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["backend"] == "graph" and summary["generations"] == 2
+    assert summary["evaluations"] == 4 + 2
+    assert got, "no tuning_progress received"
+    assert got[-1].method == "ga" and got[-1].backend == "graph"
+    assert got[-1].best_fitness == pytest.approx(summary["best_fitness"], rel=1e-12)
+    gains = read_gains_yaml(out / "best_gains.yaml")
+    f_batch = BatchBackend(EPISODE, FITNESS)(gains[None, :])[0]
+    assert f_batch == pytest.approx(summary["best_fitness"], rel=1e-12, abs=1e-15)
