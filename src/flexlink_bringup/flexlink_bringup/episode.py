@@ -232,6 +232,8 @@ class EpisodeClient(Node):
             setpoint_rad=float(setpoint_rad),
             duration_s=float(duration_s),
         )
+        if not self._reset.wait_for_service(timeout_sec=timeout_s):
+            raise EpisodeError(f"{self._reset.srv_name} is not available")
         resp = self._call(executor, self._reset.call_async(req), "reset_episode", timeout_s)
         if not resp.success:
             raise EpisodeError(f"reset_episode refused: {resp.message}")

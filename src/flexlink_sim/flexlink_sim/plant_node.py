@@ -129,6 +129,14 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
         high=60.0,
     ),
     ParamSpec(
+        "setpoint_settle_s",
+        0.05,
+        "an episode starts at least this long after the reset published the setpoint, so the "
+        "controller has it at tick 0 [s]",
+        low=0.0,
+        high=10.0,
+    ),
+    ParamSpec(
         "lockstep_pipeline",
         2,
         "lockstep: ticks in flight; 2 publishes tick j+1 as soon "
