@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,7 +52,7 @@ from flexlink_tuning.core import GAIN_NAMES, TuningError
 from flexlink_tuning.scoring import score_episode
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 
-__all__ = ["GraphBackend", "GraphEpisode", "GraphError", "GraphEvaluator"]
+__all__ = ["GraphBackend", "GraphEpisode", "GraphError", "GraphEvaluator", "MultiGraphBackend"]
 
 #: Deep best-effort queue: compatible with the sensor-data publishers, loses nothing at 1 kHz.
 _STREAM_QOS = QoSProfile(
@@ -390,3 +391,48 @@ class GraphBackend:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class MultiGraphBackend:
+    """Several graphs on separate ROS domain ids, one :class:`GraphBackend` (and thread) each.
+
+    A population is split into ``len(domain_ids)`` ordered chunks that run at the same time,
+    one per graph; the results are joined in order, so the optimizer sees what one graph would
+    give (the graphs must run the same preset and settings).
+
+    Parameters
+    ----------
+    episode, fitness : EpisodeSettings, FitnessSettings
+        As for :class:`GraphBackend`.
+    domain_ids : sequence of int
+        One ROS domain per graph (each started with its own ``ROS_DOMAIN_ID``).
+    **kwargs
+        ``namespace``, ``mode``, ``timeout_s`` for every :class:`GraphBackend`.
+    """
+
+    def __init__(
+        self,
+        episode: EpisodeSettings,
+        fitness: FitnessSettings,
+        domain_ids: list[int],
+        **kwargs: Any,
+    ) -> None:
+        if not domain_ids or len(set(domain_ids)) != len(domain_ids):
+            raise GraphError(f"domain_ids must be distinct and not empty, got {domain_ids}")
+        self.backends = [GraphBackend(episode, fitness, domain_id=d, **kwargs) for d in domain_ids]
+        self._pool = ThreadPoolExecutor(max_workers=len(self.backends))
+
+    def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Fitness ``(N,)`` of ``(N, 3)`` gains, chunks scored on the graphs in parallel."""
+        g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+        chunks = np.array_split(g, len(self.backends))
+        futures = [
+            self._pool.submit(b, c) for b, c in zip(self.backends, chunks, strict=True) if len(c)
+        ]
+        return np.concatenate([f.result() for f in futures]) if futures else np.zeros(0)
+
+    def close(self) -> None:
+        """Close every backend and the thread pool."""
+        self._pool.shutdown()
+        for b in self.backends:
+            b.close()

@@ -72,6 +72,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=30.0,
         help="graph backend: seconds to wait for a service or an episode",
     )
+    parser.add_argument(
+        "--domain-ids",
+        default=None,
+        help="graph backend: comma-separated ROS domain ids of several graphs "
+        "that share the population (default: this shell's ROS_DOMAIN_ID)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -87,18 +93,23 @@ def main(args: argparse.Namespace) -> int:
     else:
         if kind != "inline":
             raise ValueError(
-                "the graph backend runs inline against one graph; "
-                "for several graphs run one tuner per ROS_DOMAIN_ID"
+                "the graph backend evaluates in this process; to spread a population over "
+                "several graphs use --domain-ids"
             )
-        from flexlink_tuning.graph import GraphBackend  # noqa: PLC0415 (imports rclpy)
-
-        backend = GraphBackend(
-            settings.episode,
-            settings.fitness,
-            namespace=args.namespace,
-            mode=args.mode,
-            timeout_s=args.timeout,
+        from flexlink_tuning.graph import (  # noqa: PLC0415 (imports rclpy)
+            GraphBackend,
+            MultiGraphBackend,
         )
+
+        common = {"namespace": args.namespace, "mode": args.mode, "timeout_s": args.timeout}
+        if args.domain_ids:
+            try:
+                ids = [int(d) for d in args.domain_ids.split(",")]
+            except ValueError as exc:
+                raise ValueError(f"--domain-ids must be integers, got {args.domain_ids!r}") from exc
+            backend = MultiGraphBackend(settings.episode, settings.fitness, ids, **common)
+        else:
+            backend = GraphBackend(settings.episode, settings.fitness, **common)
         close_backend = backend.close
     executor, chunks, close = make_executor(kind, workers=args.workers, scheduler=args.scheduler)
     evaluate = PoolEvaluator(backend, executor, chunks)
