@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import matplotlib.image
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from flexlink_bringup.cli import main as flexlink
+from flexlink_record.live_plot import show_live
 from flexlink_record.plot import PANELS, PlotError, SignalCollector, collect_bag, render, save_png
 from flexlink_record.writer import BagWriter
 from numpy.testing import assert_array_equal
@@ -188,3 +191,29 @@ def test_live_plot_of_a_running_graph(plant: FakePlant, tmp_path: Path) -> None:
     image = matplotlib.image.imread(out)
     assert image.shape[:2] == (1100, 1000)
     assert image[..., :3].std() > 0.05
+
+
+@pytest.mark.graph
+def test_live_window_follows_the_graph(plant: FakePlant) -> None:
+    """The window loop of ``flexlink plot --live`` (Agg here: no display), closed after 1.5 s."""
+    plt.switch_backend("Agg")
+    stop = threading.Event()
+
+    def publish() -> None:
+        j = 0
+        while not stop.is_set():
+            plant.publish_tick(j)
+            j += 1
+            time.sleep(0.002)
+
+    worker = threading.Thread(target=publish, daemon=True)
+    worker.start()
+    try:
+        data = show_live(window_s=0.2, until_s=1.5, refresh_s=0.1)
+    finally:
+        stop.set()
+        worker.join(timeout=5)
+    t, y = data.series("hub_angle")
+    assert 0 < len(y) <= 200  # the window keeps the newest 1000 samples per second of window
+    ticks = np.round(t / 1e6).astype(int)  # FakePlant stamps tick j at j ms
+    assert_array_equal(y, [encoder_value(int(k)) for k in ticks])

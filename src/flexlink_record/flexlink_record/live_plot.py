@@ -156,11 +156,13 @@ def show_live(
     window_s: float = 10.0,
     time_source: str = "stamp",
     refresh_s: float = 0.25,
+    until_s: float | None = None,
     args: Sequence[str] | None = None,
-) -> None:
+) -> SignalCollector:
     """Open a matplotlib window with the last ``window_s`` seconds, until it is closed or Ctrl-C.
 
-    Needs a display (an interactive matplotlib backend).
+    Needs a display (an interactive matplotlib backend) to be seen. ``until_s`` closes the window
+    after that many seconds [s] (None: only the user closes it). Returns the collected signals.
     """
     import matplotlib.pyplot as plt  # noqa: PLC0415 (GUI only here)
 
@@ -175,8 +177,11 @@ def show_live(
     node = LivePlotNode(collector, namespace, context=context)
     executor.add_node(node)
     fig = plt.figure(figsize=(10, 11), layout="constrained")
+    stop_at = None if until_s is None else time.monotonic() + finite_duration(until_s, "until_s")
     try:
         while plt.fignum_exists(fig.number):
+            if stop_at is not None and time.monotonic() >= stop_at:
+                break
             end = time.monotonic() + refresh_s
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
@@ -192,3 +197,4 @@ def show_live(
         executor.shutdown(timeout_sec=0.5)
         rclpy.try_shutdown(context=context)
         plt.close(fig)
+    return collector
