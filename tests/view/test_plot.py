@@ -217,3 +217,14 @@ def test_live_window_follows_the_graph(plant: FakePlant) -> None:
     assert 0 < len(y) <= 200  # the window keeps the newest 1000 samples per second of window
     ticks = np.round(t / 1e6).astype(int)  # FakePlant stamps tick j at j ms
     assert_array_equal(y, [encoder_value(int(k)) for k in ticks])
+
+
+def test_plot_and_bridge_libraries_do_not_import_rclpy() -> None:
+    code = (
+        "import sys\n"
+        "import flexlink_record.plot, flexlink_record.foxglove_bridge, flexlink_record.msgdefs\n"
+        "flexlink_record.plot.render(flexlink_record.plot.SignalCollector()) if False else None\n"
+        "bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']\n"
+        "sys.exit(f'rclpy imported: {bad}' if bad else 0)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
