@@ -223,7 +223,6 @@ def test_plot_and_bridge_libraries_do_not_import_rclpy() -> None:
     code = (
         "import sys\n"
         "import flexlink_record.plot, flexlink_record.foxglove_bridge, flexlink_record.msgdefs\n"
-        "flexlink_record.plot.render(flexlink_record.plot.SignalCollector()) if False else None\n"
         "bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']\n"
         "sys.exit(f'rclpy imported: {bad}' if bad else 0)\n"
     )
