@@ -109,6 +109,7 @@ class EpisodeClient(Node):
         name: str = "episode_client",
         context: Context | None = None,
         plant_prefix: str | None = None,
+        collect: bool = True,
     ) -> None:
         super().__init__(name, namespace=namespace, context=context)
         ns = namespace.rstrip("/")
@@ -132,13 +133,15 @@ class EpisodeClient(Node):
         self._collect = False
         self.setpoint: Setpoint | None = None
         self.faults: list[str] = []
-        self.create_subscription(
-            PlantGroundTruth, self.topic["ground_truth"], self._on_truth, _GT_QOS
-        )
         self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, _LATCHED)
-        self.create_subscription(
-            MotorDrive, self.topic["motor_drive"], self._on_drive, qos_profile_sensor_data
-        )
+        self.collect = collect
+        if collect:  # off for benchmarks: no extra 1 kHz subscriber on the graph
+            self.create_subscription(
+                PlantGroundTruth, self.topic["ground_truth"], self._on_truth, _GT_QOS
+            )
+            self.create_subscription(
+                MotorDrive, self.topic["motor_drive"], self._on_drive, qos_profile_sensor_data
+            )
 
     def _on_truth(self, msg: PlantGroundTruth) -> None:
         if self._collect:
@@ -180,7 +183,7 @@ class EpisodeClient(Node):
                 if self.count_publishers(name) < pubs:
                     missing.append(f"a publisher of {name}")
                 # our own motor_drive subscription counts: ask for one more
-                extra = 1 if topic == "motor_drive" else 0
+                extra = 1 if topic == "motor_drive" and self.collect else 0
                 if self.count_subscribers(name) < subs + extra:
                     missing.append(f"a subscriber of {name}")
             if self.count_publishers(self.topic["ground_truth"]) < 1:
