@@ -23,7 +23,7 @@ def plant(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[tuple[PlantProcess, Probe]]:
     package, executable, params = request.param
-    params = dict(params)
+    params = {**params, "mode": getattr(request.module, "MODE", "realtime")}
     node_name = str(params.pop("node_name", executable))
     proc = PlantProcess(package, executable, params, node_name)
     proc.start(tmp_path_factory.mktemp("plant"))

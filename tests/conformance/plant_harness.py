@@ -7,6 +7,7 @@ the plant publishes and calls its services.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import signal
@@ -40,6 +41,12 @@ PROBE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def _die_with_parent() -> None:
+    """Child side of fork: get SIGTERM when the test process dies (no orphaned plants)."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def param_args(params: dict[str, Any]) -> list[str]:
@@ -212,7 +219,11 @@ class Probe:
         n.rec = Recorded(diagnostics=n.rec.diagnostics, setpoints=n.rec.setpoints)
         n.drive_fn = drive_fn
         run = self.call(n.run_cli, RunEpisode.Request(duration_s=0.0), timeout_s)
-        time.sleep(0.05)  # the last best-effort messages
+        last = int(run.ticks) - 1
+        try:  # the probe may lag behind the plant: wait for the last tick's reading
+            self.wait_for(lambda: any(m.tick == last for m in n.rec.encoder[-50:]), 3.0, "")
+        except TimeoutError:
+            pass
         n.drive_fn = lambda j: 0.0
         return reset, run, n.rec
 

@@ -72,6 +72,11 @@ class AnalogFormat:
         """Convert codes back to volts [V]; shape is kept."""
         return self.low_v + np.asarray(code, dtype=np.float64) * self.lsb_v
 
+    def quantize_scalar(self, volts: float) -> float:
+        """:meth:`quantize` of one value [V] (the same rounding and clipping, no arrays)."""
+        code = min(max(round((volts - self.low_v) / self.lsb_v), 0), 2**self.bits - 1)
+        return self.low_v + code * self.lsb_v
+
     def quantize(self, volts: NDArray[np.float64]) -> NDArray[np.float64]:
         """Volts as the converter represents them: ``to_volts(to_code(volts))`` [V]."""
         return self.to_volts(self.to_code(volts))

@@ -24,6 +24,7 @@ register), ``counts_jump`` (the encoder register jumps by 2**20 counts).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -43,7 +44,6 @@ from flexlink_hardware.board import (
     BoardWiring,
     wrap_counts,
 )
-from flexlink_sim import sensors
 
 __all__ = ["FAULTS", "SimBackend", "SimBoardState"]
 
@@ -131,15 +131,29 @@ class SimBackend:
         self._fault = "none"
         self._hang_s = 0.05
         self._last_current = 0.0
+        self._snap_counts = 0
+        self._snap_bridge_v = 0.0
+        self._snap_limits = (False, False)
+        self._refresh()
         self._zero_counters_at_power_up()
 
     # ------------------------------------------------------------------ emulation
+    def _refresh(self) -> None:
+        """Sample the terminals' signals for the current state, once per period.
+
+        Like the board's sample clock: hub counts, bridge volts (noise drawn here), limit lines.
+        """
+        sensed = self.plant.sense(self.x)
+        truth = self.plant.truth(self.x)
+        self._snap_counts = int(sensed.encoder_counts[0])
+        self._snap_bridge_v = float(Q8_ADC.quantize(sensed.bridge_voltage_v)[0])
+        self._snap_limits = (bool(truth.limit_low[0]), bool(truth.limit_high[0]))
+
     def _zero_counters_at_power_up(self) -> None:
-        self._counter_offset[:] = self._encoder_counts_now()
+        self._counter_offset[:] = self._snap_counts
 
     def _encoder_counts_now(self) -> int:
-        theta = float(self.plant.truth(self.x).hub_angle_rad[0])
-        return int(sensors.encoder_counts(np.array([theta]), self.params.encoder)[0])
+        return self._snap_counts
 
     def inject(self, fault: str, hang_s: float = 0.05) -> None:
         """Make the board misbehave from now on (``"none"`` heals it); see the module doc."""
@@ -181,6 +195,7 @@ class SimBackend:
         out = self.amplifier.apply(self._dac[w.command_dac_channel], enabled)
         self._last_current = float(out.drive[0])
         self.x = self.plant.step(self.x, out.drive)
+        self._refresh()
 
     # ------------------------------------------------------------------ BoardBackend
     def _io(self, what: str) -> None:
@@ -191,9 +206,9 @@ class SimBackend:
             raise BoardError(f"sim board: {what} did not answer within {self._hang_s} s")
 
     @staticmethod
-    def _check_channels(channels: Sequence[int], n: int, kind: str) -> NDArray[np.int64]:
-        ch = np.asarray(channels, dtype=np.int64)
-        if ch.ndim != 1 or np.any(ch < 0) or np.any(ch >= n):
+    def _check_channels(channels: Sequence[int], n: int, kind: str) -> list[int]:
+        ch = [int(c) for c in channels]
+        if any(c < 0 or c >= n for c in ch):
             raise BoardError(f"sim board: {kind} channels {list(channels)} not in 0..{n - 1}")
         return ch
 
@@ -215,10 +230,11 @@ class SimBackend:
         """Read the encoder registers: counts since power-up or the last load, 24-bit wrapped."""
         self._io("read_encoder")
         ch = self._check_channels(channels, _N_ENCODERS, "encoder")
-        counts = np.zeros(len(ch), dtype=np.int64)
-        hub = self._encoder_counts_now()
-        for k, c in enumerate(ch):
-            counts[k] = hub - self._counter_offset[c] if c == self.wiring.encoder_channel else 0
+        hub = self._snap_counts
+        enc = self.wiring.encoder_channel
+        counts = np.array(
+            [hub - int(self._counter_offset[c]) if c == enc else 0 for c in ch], dtype=np.int64
+        )
         if self._fault == "counts_jump":
             counts = counts + (1 << 20)
         return wrap_counts(counts, Q8_ENCODER_BITS)
@@ -227,19 +243,15 @@ class SimBackend:
         """Load encoder registers with ``counts``."""
         self._io("set_encoder_counts")
         ch = self._check_channels(channels, _N_ENCODERS, "encoder")
-        hub = self._encoder_counts_now()
         for c, value in zip(ch, counts, strict=True):
-            self._counter_offset[c] = hub - int(value)
+            self._counter_offset[c] = self._snap_counts - int(value)
 
     def read_analog_v(self, channels: Sequence[int]) -> NDArray[np.float64]:
         """Analog inputs [V]: the gauge's bridge output through the 14-bit ADC, others 0 V."""
         self._io("read_analog")
         ch = self._check_channels(channels, _N_ANALOG, "analog input")
-        volts = np.zeros(len(ch))
-        if np.any(ch == self.wiring.strain_gauge_adc_channel):
-            bridge = float(self.plant.sense(self.x).bridge_voltage_v[0])
-            volts[ch == self.wiring.strain_gauge_adc_channel] = bridge
-        volts = Q8_ADC.quantize(volts)
+        gauge = self.wiring.strain_gauge_adc_channel
+        volts = np.array([self._snap_bridge_v if c == gauge else 0.0 for c in ch])
         if self._fault == "nan":
             volts[:] = np.nan
         elif self._fault == "out_of_range":
@@ -250,27 +262,28 @@ class SimBackend:
         """Analog outputs [V] through the 12-bit DAC (clipped at the rails)."""
         self._io("write_analog")
         ch = self._check_channels(channels, _N_ANALOG, "analog output")
-        v = np.asarray(volts, dtype=np.float64)
-        if v.shape != ch.shape or not np.all(np.isfinite(v)):
-            raise BoardError(f"sim board: cannot write {list(volts)} V to channels {list(ch)}")
-        self._dac[ch] = Q8_DAC.quantize(v)
+        v = [float(x) for x in volts]
+        if len(v) != len(ch) or not all(math.isfinite(x) for x in v):
+            raise BoardError(f"sim board: cannot write {list(volts)} V to channels {ch}")
+        for c, x in zip(ch, v, strict=True):
+            self._dac[c] = Q8_DAC.quantize_scalar(x)
         self._since_write_s = 0.0
 
     def read_digital(self, lines: Sequence[int]) -> NDArray[np.bool_]:
         """Digital inputs: the limit switches (active high as wired), others low."""
         self._io("read_digital")
         ch = self._check_channels(lines, _N_DIGITAL, "digital")
-        truth = self.plant.truth(self.x)
         w = self.wiring
-        level = np.zeros(len(ch), dtype=bool)
-        low = bool(truth.limit_low[0]) == w.limit_active_high
-        high = bool(truth.limit_high[0]) == w.limit_active_high
-        level[ch == w.limit_low_line] = low
-        level[ch == w.limit_high_line] = high
-        return level
+        low, high = self._snap_limits
+        level = {
+            w.limit_low_line: low == w.limit_active_high,
+            w.limit_high_line: high == w.limit_active_high,
+        }
+        return np.array([level.get(c, False) for c in ch], dtype=bool)
 
     def write_digital(self, lines: Sequence[int], values: Sequence[bool]) -> None:
         """Digital outputs (the amplifier enable)."""
         self._io("write_digital")
         ch = self._check_channels(lines, _N_DIGITAL, "digital")
-        self._dout[ch] = np.asarray(values, dtype=bool)
+        for c, value in zip(ch, values, strict=True):
+            self._dout[c] = bool(value)
