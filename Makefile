@@ -16,7 +16,7 @@ setup:
 ## 1 kHz node graph (lockstep), recorded to a bag; prints the step metrics and where the bag and
 ## plots went.
 run: setup
-	@$(ENV) && python -m flexlink_bringup.cli up --mode lockstep --duration 2 --setpoint 0.5 \
+	@$(ENV) && flexlink up --mode lockstep --duration 2 --setpoint 0.5 \
 	  --gains config/gains/thesis_ga.yaml --runs-dir $(RUNS_DIR) --report
 
 test: setup

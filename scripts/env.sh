@@ -28,5 +28,9 @@ if [ -z "${FLEXLINK_ENV_NO_INSTALL:-}" ] && [ -f "$_flexlink_root/install/setup.
   # shellcheck disable=SC1091
   . "$_flexlink_root/install/setup.bash"
 fi
+# The `flexlink` command line: ament_python puts console scripts in lib/<pkg>/ (for `ros2 run`);
+# put this one on PATH too.
+case ":$PATH:" in *":$_flexlink_root/install/flexlink_bringup/lib/flexlink_bringup:"*) ;; *)
+  export PATH=$_flexlink_root/install/flexlink_bringup/lib/flexlink_bringup:$PATH ;; esac
 export FLEXLINK_ROOT=$_flexlink_root
 unset _flexlink_root
