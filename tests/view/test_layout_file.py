@@ -41,7 +41,7 @@ def test_every_plot_path_is_a_field_of_its_topic_type() -> None:
             assert match, path["value"]
             topic, field = match.groups()
             assert field in _fields(TOPIC_TYPES[topic]), path["value"]
-            assert path["timestampMethod"] == "headerStamp"
+            assert path["timestampMethod"] == "receiveTime"
             seen.add((topic, field))
     assert seen == {(s.topic, s.field) for s in SIGNALS}
 

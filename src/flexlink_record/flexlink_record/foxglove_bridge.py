@@ -350,10 +350,11 @@ def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
     """Return the Foxglove app layout of the arm (the content of ``config/foxglove_layout.json``).
 
     Five Plot panels, the same signals and panels as ``flexlink plot``
-    (:data:`flexlink_record.plot.SIGNALS`, :data:`flexlink_record.plot.PANELS`), each series on
-    its message's ``header.stamp`` (the plant's clock: sim time in lockstep, so live and recorded
-    runs share one time axis), next to a Parameters panel (the nodes' parameters through the
-    bridge) and a diagnostics summary. The classic layout-file form (``configById`` + mosaic
+    (:data:`flexlink_record.plot.SIGNALS`, :data:`flexlink_record.plot.PANELS`), next to a
+    Parameters panel (the nodes' parameters through the bridge) and a diagnostics summary. The
+    series use the receive time (``receiveTime``: the bridge's clock live, the recorder's in a
+    bag), which is defined in every mode; ``header.stamp`` (the plant's clock) is sim time in
+    lockstep and would fall outside a live window whose bridge runs on wall time. The classic layout-file form (``configById`` + mosaic
     ``layout``) that the Foxglove app's "Import from file..." (and Lichtblick) read.
 
     Parameters
@@ -374,7 +375,7 @@ def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
             {
                 "value": f"{ns}/{s.topic}.{s.field}",
                 "enabled": True,
-                "timestampMethod": "headerStamp",
+                "timestampMethod": "receiveTime",
                 "label": s.label,
                 "color": colors[i % len(colors)],
                 **({"lineInterpolation": "step", "lineStyle": "dashed"} if s.step else {}),
