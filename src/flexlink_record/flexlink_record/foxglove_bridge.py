@@ -354,8 +354,9 @@ def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
     Parameters panel (the nodes' parameters through the bridge) and a diagnostics summary. The
     series use the receive time (``receiveTime``: the bridge's clock live, the recorder's in a
     bag), which is defined in every mode; ``header.stamp`` (the plant's clock) is sim time in
-    lockstep and would fall outside a live window whose bridge runs on wall time. The classic layout-file form (``configById`` + mosaic
-    ``layout``) that the Foxglove app's "Import from file..." (and Lichtblick) read.
+    lockstep and would fall outside a live window whose bridge runs on wall time. The classic
+    layout-file form (``configById`` + mosaic ``layout``) that the Foxglove app's "Import from
+    file..." (and Lichtblick) read.
 
     Parameters
     ----------
