@@ -27,7 +27,7 @@ def plant(
     node_name = str(params.pop("node_name", executable))
     proc = PlantProcess(package, executable, params, node_name)
     proc.start(tmp_path_factory.mktemp("plant"))
-    probe = Probe(node_name)
+    probe = Probe(node_name, str(params["mode"]))
     try:
         try:
             probe.wait_ready(timeout_s=90.0)

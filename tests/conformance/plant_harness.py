@@ -112,6 +112,7 @@ class FakeAmplifier(Node):
 
     def __init__(self, plant_node: str, context: rclpy.Context) -> None:
         super().__init__("conformance_probe", namespace=NAMESPACE, context=context)
+        self.accept_after_ns = 0
         self.rec = Recorded()
         self.drive_fn: Callable[[int], float | None] = lambda j: 0.0
         self.pub = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
@@ -138,6 +139,8 @@ class FakeAmplifier(Node):
         self.rec.diagnostics.append(msg)
 
     def _on_encoder(self, msg: EncoderReading) -> None:
+        if stamp_ns(msg) < self.accept_after_ns:
+            return  # a late reading of the previous episode: neither recorded nor answered
         self.rec.encoder.append(msg)
         value = self.drive_fn(int(msg.tick))
         if value is None:
@@ -152,7 +155,8 @@ class FakeAmplifier(Node):
 class Probe:
     """The test side of the graph: a FakeAmplifier spun in a background thread."""
 
-    def __init__(self, plant_node: str) -> None:
+    def __init__(self, plant_node: str, mode: str = "realtime") -> None:
+        self.mode = mode
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = FakeAmplifier(plant_node, self.context)
@@ -217,6 +221,8 @@ class Probe:
             timeout_s,
         )
         n.rec = Recorded(diagnostics=n.rec.diagnostics, setpoints=n.rec.setpoints)
+        if self.mode == "realtime":  # wall-clock stamps: drop the previous episode's backlog
+            n.accept_after_ns = time.time_ns()
         n.drive_fn = drive_fn
         run = self.call(n.run_cli, RunEpisode.Request(duration_s=0.0), timeout_s)
         last = int(run.ticks) - 1
