@@ -1,0 +1,76 @@
+"""The 1 kHz flexlink graph for a full ROS 2 install: plant (or driver), amplifier, controller,
+recorder and optionally the Foxglove bridge, from the same YAML as ``flexlink up``.
+
+    ros2 launch flexlink_bringup sim.launch.py mode:=lockstep gains:=/path/to/thesis_bfo.yaml
+    ros2 launch flexlink_bringup sim.launch.py plant:=driver record:=false view:=true
+
+Arguments: ``mode`` (realtime|lockstep), ``model`` (amm|fem), ``preset`` (link1|link2|path),
+``gains`` (ROS parameter file, default the thesis' GA gains), ``record`` (true|false),
+``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver), ``view`` (true|false).
+The graph waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episode``), like
+``flexlink up --forever``.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+NAMESPACE = "flexlink"
+
+
+def generate_launch_description() -> LaunchDescription:
+    share = FindPackageShare("flexlink_bringup")
+    graph_yaml = PathJoinSubstitution([share, "config", "graph.yaml"])
+    default_gains = PathJoinSubstitution([share, "config", "gains", "thesis_ga.yaml"])
+    mode = LaunchConfiguration("mode")
+    model = LaunchConfiguration("model")
+    preset = LaunchConfiguration("preset")
+    gains = LaunchConfiguration("gains")
+    plant = LaunchConfiguration("plant")
+    lockstep = PythonExpression(["'", mode, "' == 'lockstep'"])
+    sim_time = {"use_sim_time": lockstep}
+    plant_overrides = {"mode": mode, "model": model, "preset": preset}
+
+    args = [
+        DeclareLaunchArgument("mode", default_value="realtime",
+                              choices=["realtime", "lockstep"],
+                              description="realtime: 1 kHz wall clock; lockstep: tick by tick"),
+        DeclareLaunchArgument("model", default_value="amm", choices=["amm", "fem"],
+                              description="beam model of the simulated plant"),
+        DeclareLaunchArgument("preset", default_value="link1",
+                              description="physical preset (link1, link2 or a YAML path)"),
+        DeclareLaunchArgument("gains", default_value=default_gains,
+                              description="ROS parameter file with the controller's kp, kd, kf"),
+        DeclareLaunchArgument("record", default_value="true", choices=["true", "false"],
+                              description="start the recorder"),
+        DeclareLaunchArgument("runs_dir", default_value="runs",
+                              description="directory the recorder writes its bag into"),
+        DeclareLaunchArgument("plant", default_value="sim", choices=["sim", "driver"],
+                              description="sim: flexlink_sim plant; driver: flexlink_hardware"),
+        DeclareLaunchArgument("view", default_value="false", choices=["true", "false"],
+                              description="start the Foxglove bridge"),
+    ]
+    nodes = [
+        Node(package="flexlink_sim", executable="plant", name="plant", namespace=NAMESPACE,
+             parameters=[graph_yaml, plant_overrides], output="screen",
+             condition=IfCondition(PythonExpression(["'", plant, "' == 'sim'"]))),
+        Node(package="flexlink_hardware", executable="driver", name="driver",
+             namespace=NAMESPACE, parameters=[graph_yaml, {"mode": mode}], output="screen",
+             condition=IfCondition(PythonExpression(["'", plant, "' == 'driver'"]))),
+        Node(package="flexlink_sim", executable="amplifier", name="amplifier",
+             namespace=NAMESPACE, parameters=[graph_yaml, sim_time], output="screen"),
+        Node(package="flexlink_control", executable="controller", name="controller",
+             namespace=NAMESPACE, parameters=[graph_yaml, gains, sim_time], output="screen"),
+        Node(package="flexlink_record", executable="recorder", name="recorder",
+             namespace=NAMESPACE, output="screen",
+             parameters=[{"output_dir": LaunchConfiguration("runs_dir"),
+                          "scenario": PythonExpression(["'", mode, "_launch'"])}],
+             condition=IfCondition(LaunchConfiguration("record"))),
+        Node(package="flexlink_record", executable="foxglove_bridge", name="foxglove_bridge",
+             namespace=NAMESPACE, output="screen",
+             condition=IfCondition(LaunchConfiguration("view"))),
+    ]
+    return LaunchDescription([*args, *nodes])
