@@ -190,6 +190,18 @@ class Plant:
         # sensors
         sg = params.strain_gauge
         self._volt_row = m.curvature_row * (0.5 * params.link.thickness_m * sg.volts_per_strain)
+        self._sense_cols = np.ascontiguousarray(np.column_stack([m.hub_angle_row, self._volt_row]))
+        self._truth_cols = np.ascontiguousarray(
+            np.column_stack(
+                [
+                    m.hub_angle_row,
+                    m.hub_rate_row,
+                    m.tip_deflection_row,
+                    m.tip_position_row,
+                    m.current_row,
+                ]
+            )
+        )
         self._noise_std = sg.noise_std_v
         self._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
         self._gauge_to_tip = params.link.length_m - sg.position_m
@@ -325,9 +337,8 @@ class Plant:
         SensorReadings
         """
         p = self.params
-        theta = x @ self._theta_row
+        theta, volts = (x @ self._sense_cols).T
         counts = sensors.encoder_counts(theta, p.encoder)
-        volts = x @ self._volt_row
         if self._rng is not None and self._noise_std > 0.0:
             volts = volts + self._noise_std * self._rng.standard_normal(self.batch)
         sampled = sensors.adc_quantize(volts, p.strain_gauge)
@@ -356,8 +367,7 @@ class Plant:
         """
         m = self.model
         nd = self.ndof
-        theta = x @ m.hub_angle_row
-        current = x @ m.current_row
+        theta, rate, tip_def, tip_pos, current = (x @ self._truth_cols).T.copy()
         if self.config.drive == "torque":
             torque = (
                 np.full(self.batch, np.nan)
@@ -368,11 +378,11 @@ class Plant:
             torque = m.torque_per_amp * current
         return GroundTruth(
             hub_angle_rad=theta,
-            hub_rate_rad_s=x @ m.hub_rate_row,
+            hub_rate_rad_s=rate,
             coordinates=x[:, :nd].copy(),
             coordinate_rates=x[:, nd : 2 * nd].copy(),
-            tip_deflection_m=x @ m.tip_deflection_row,
-            tip_position_m=x @ m.tip_position_row,
+            tip_deflection_m=tip_def,
+            tip_position_m=tip_pos,
             armature_current_a=current,
             hub_torque_nm=torque,
             limit_low=theta <= self._low + _STOP_TOL_RAD,
