@@ -302,3 +302,13 @@ def test_seeded_noise_is_reproducible(link2: PlantParams) -> None:
     np.testing.assert_array_equal(ra, rb)
     assert np.std(ra) == pytest.approx(link2.strain_gauge.noise_std_v, rel=0.5)
     np.testing.assert_array_equal(c.sense(x).bridge_voltage_v, [0.0, 0.0])
+
+
+def test_drive_accepts_scalars_for_batch_of_one(link2: PlantParams) -> None:
+    plant = Plant(link2)
+    x = plant.initial_state(0.0)
+    ref = plant.step(x, np.array([1.0]))
+    for d in (1.0, 1, np.float64(1.0), np.array(1.0), np.array([[1.0]])):
+        np.testing.assert_array_equal(plant.step(x, d), ref)  # type: ignore[arg-type]
+    with pytest.raises(PlantError, match=r"shape \(1,\)"):
+        plant.step(x, np.array([1.0, 2.0]))

@@ -263,7 +263,7 @@ class Plant:
         # of Phi x: the hot path for B = 1 then works on Python floats.
         xr = x @ self._W
         if self.batch == 1:
-            dv = float(drive[0]) if drive.__class__ is np.ndarray and drive.size == 1 else None
+            dv = float(drive[0]) if drive.__class__ is np.ndarray and drive.shape == (1,) else None
             if dv is None:
                 dv = float(self._drive_array(drive)[0])
             if not math.isfinite(dv):
