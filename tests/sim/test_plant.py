@@ -309,6 +309,6 @@ def test_drive_accepts_scalars_for_batch_of_one(link2: PlantParams) -> None:
     x = plant.initial_state(0.0)
     ref = plant.step(x, np.array([1.0]))
     for d in (1.0, 1, np.float64(1.0), np.array(1.0), np.array([[1.0]])):
-        np.testing.assert_array_equal(plant.step(x, d), ref)  # type: ignore[arg-type]
+        np.testing.assert_array_equal(plant.step(x, d), ref)
     with pytest.raises(PlantError, match=r"shape \(1,\)"):
         plant.step(x, np.array([1.0, 2.0]))
