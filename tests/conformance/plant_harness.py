@@ -52,7 +52,12 @@ def _die_with_parent() -> None:
 def param_args(params: dict[str, Any]) -> list[str]:
     out: list[str] = []
     for key, value in params.items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
+        if isinstance(value, bool):
+            text = str(value).lower()
+        elif isinstance(value, str):
+            text = "'" + value.replace("'", "''") + "'"  # YAML string, even for "nan" or "0"
+        else:
+            text = str(value)
         out += ["-p", f"{key}:={text}"]
     return out
 

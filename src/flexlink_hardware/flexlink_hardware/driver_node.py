@@ -167,6 +167,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
 
     def __init__(self, name: str = "driver", **kwargs: Any) -> None:
         self.io: ArmIO | None = None
+        self.last_board: BoardBackend | None = None  # kept for diagnostics after a fault
         self.fault = ""
         self.reading: Reading | None = None
         self._fault_armed = False
@@ -190,6 +191,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         """Plant node hook: the preset and model as the plant has them, plus the board."""
         super()._build_physics()
         self.dv = declare_parameters(self, DRIVER_PARAMS)
+        self._fault_armed = self.dv["sim_fault"] != "none"
         self.add_on_set_parameters_callback(self._on_set_driver_parameters)
         if self.values["drive"] != "current":
             raise ValueError("driver: drive must be 'current' (the Quanser current amplifier)")
@@ -268,6 +270,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             self.get_logger().error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
         self.io = io
+        self.last_board = board
         self.fault = ""
         self.get_logger().info(
             f"board {board.name} connected; strain-gauge offset {offset * 1e3:.3f} mV"
@@ -535,7 +538,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                 "fault": self.fault,
             }
         )
-        board = io.board if io is not None else None
+        board = self.last_board
         if board is not None and hasattr(board, "state"):
             st = board.state()
             values.update(

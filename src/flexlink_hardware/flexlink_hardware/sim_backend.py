@@ -14,7 +14,9 @@ The arm advances only in :meth:`SimBackend.advance` (one control period under th
 written): the driver's sample clock is the emulation's clock.
 
 Like the Q8's own watchdog, the emulated board zeroes its analog output and drops every digital
-output when no analog write arrives within ``watchdog_s`` of emulated time while enabled.
+output when no analog write arrives within ``watchdog_s`` while enabled. It counts emulated time
+(:meth:`SimBackend.advance`) and, once the board hangs, wall time: a hung board's emulated arm is
+no longer clocked by the driver, but its watchdog still expires.
 
 Fault injection (:meth:`SimBackend.inject`) makes the board misbehave on purpose:
 ``hang`` (every call blocks ``hang_s`` then fails, as a board that stopped answering), ``nan``
@@ -127,6 +129,7 @@ class SimBackend:
         self._dout = np.zeros(_N_DIGITAL, dtype=bool)
         self._counter_offset = np.zeros(_N_ENCODERS, dtype=np.int64)
         self._since_write_s = 0.0
+        self._last_write_wall = time.monotonic()
         self._watchdog_tripped = False
         self._fault = "none"
         self._hang_s = 0.05
@@ -164,8 +167,22 @@ class SimBackend:
         self._fault = fault
         self._hang_s = float(hang_s)
 
+    def _trip(self) -> None:
+        w = self.wiring
+        self._watchdog_tripped = True
+        self._dac[:] = 0.0
+        self._dout[:] = not w.enable_active_high
+
+    def _check_wall_watchdog(self) -> None:
+        w = self.wiring
+        enabled = bool(self._dout[w.enable_line]) == w.enable_active_high
+        if enabled and self._fault == "hang":
+            if time.monotonic() - self._last_write_wall > self.watchdog_s:
+                self._trip()
+
     def state(self) -> SimBoardState:
         """Return the emulated hardware's truth (for diagnostics and tests)."""
+        self._check_wall_watchdog()
         w = self.wiring
         truth = self.plant.truth(self.x)
         return SimBoardState(
@@ -188,9 +205,7 @@ class SimBackend:
         if enabled:
             self._since_write_s += self.dt_s
             if self._since_write_s > self.watchdog_s:
-                self._watchdog_tripped = True
-                self._dac[:] = 0.0
-                self._dout[:] = not w.enable_active_high
+                self._trip()
                 enabled = False
         out = self.amplifier.apply(self._dac[w.command_dac_channel], enabled)
         self._last_current = float(out.drive[0])
@@ -203,6 +218,7 @@ class SimBackend:
             raise BoardError(f"sim board: {what} on a closed board")
         if self._fault == "hang":
             time.sleep(self._hang_s)
+            self._check_wall_watchdog()
             raise BoardError(f"sim board: {what} did not answer within {self._hang_s} s")
 
     @staticmethod
@@ -221,10 +237,17 @@ class SimBackend:
         self._watchdog_tripped = False
 
     def close(self) -> None:
-        """Zero the outputs and release the board (the emulated arm keeps its state)."""
+        """Zero the outputs and release the board (the emulated arm keeps its state).
+
+        A hung board cannot be reached: it is released, its outputs stay as they are (until its
+        watchdog expires) and :class:`BoardError` says so.
+        """
+        was_open, self._is_open = self._is_open, False
+        if self._fault == "hang" and was_open:
+            self._check_wall_watchdog()
+            raise BoardError("sim board: close did not reach the board (it does not answer)")
         self._dac[:] = 0.0
         self._dout[:] = False
-        self._is_open = False
 
     def read_encoder_counts(self, channels: Sequence[int]) -> NDArray[np.int64]:
         """Read the encoder registers: counts since power-up or the last load, 24-bit wrapped."""
@@ -268,6 +291,7 @@ class SimBackend:
         for c, x in zip(ch, v, strict=True):
             self._dac[c] = Q8_DAC.quantize_scalar(x)
         self._since_write_s = 0.0
+        self._last_write_wall = time.monotonic()
 
     def read_digital(self, lines: Sequence[int]) -> NDArray[np.bool_]:
         """Digital inputs: the limit switches (active high as wired), others low."""
