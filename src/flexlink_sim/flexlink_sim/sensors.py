@@ -64,7 +64,9 @@ def adc_quantize(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArra
     """Sample with the ADC: clip to the two's-complement range and round to the LSB [V]."""
     lsb = gauge.adc_lsb_v
     half = 2 ** (gauge.adc_bits - 1)
-    code = np.clip(np.rint(np.asarray(voltage_v, dtype=float) / lsb), -half, half - 1)
+    code = np.minimum(
+        np.maximum(np.rint(np.asarray(voltage_v, dtype=float) / lsb), -half), half - 1
+    )
     return np.asarray(code * lsb)
 
 
