@@ -198,7 +198,7 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         plant["model"] = opts.model
     body: dict[str, dict[str, Any]] = {
         "plant": plant,
-        "controller": {"use_sim_time": sim_time},
+        "controller": {"use_sim_time": sim_time, "strict_tick_order": sim_time},
         "amplifier": {"use_sim_time": sim_time},
     }
     for node, values in opts.params.items():

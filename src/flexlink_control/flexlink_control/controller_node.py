@@ -80,6 +80,13 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "strict_tick_order",
+        False,
+        "answer ticks strictly in sequence, waiting for a missing tick to be resent (lockstep: "
+        "flexlink up sets it; realtime answers the newest tick)",
+        read_only=True,
+    ),
+    ParamSpec(
         "sample_rate_hz",
         1000.0,
         "tick rate of the graph [Hz]",
@@ -118,6 +125,7 @@ class ControllerNode(Node):
             batch=1,
         )
         self.theta_d = float(v["theta_d"])
+        self.strict = bool(v["strict_tick_order"])
         # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
         self.pending: dict[tuple[int, int], list[Any]] = {}
         self.answers: OrderedDict[tuple[int, int], MotorCommand] = OrderedDict()
@@ -125,6 +133,7 @@ class ControllerNode(Node):
         self.answered_stamp = -1
         self.need_reset = True
         self.counters = {
+            "deferred": 0,
             "answers": 0,
             "repeats": 0,
             "episodes": 0,
@@ -206,7 +215,21 @@ class ControllerNode(Node):
             self.pub_cmd.publish(cached)
             return
         tick, stamp_ns = key
-        if tick == 0 or (tick < self.answered_tick and stamp_ns > self.answered_stamp):
+        new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
+            tick < self.answered_tick and stamp_ns > self.answered_stamp
+        )
+        if (
+            self.strict
+            and not new_episode
+            and self.answered_tick >= 0
+            and tick > self.answered_tick + 1
+        ):
+            # An earlier tick is incomplete (a lost message): answer in order once the plant
+            # has resent it, so the filters see the ticks in sequence (lockstep determinism).
+            self.pending[key] = [enc, sg]
+            self.counters["deferred"] += 1
+            return
+        if new_episode or tick == 0:
             self.need_reset = True
             self.counters["episodes"] += 1
         theta = float(enc.angle_rad)
@@ -238,6 +261,11 @@ class ControllerNode(Node):
                 del self.pending[old]
         self.counters["answers"] += 1
         self.pub_cmd.publish(cmd)
+        if self.strict:  # a deferred next tick may be complete now
+            for nxt, (e, g) in list(self.pending.items()):
+                if nxt[0] == tick + 1 and e is not None and g is not None:
+                    self._maybe_answer(nxt)
+                    break
 
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = dict(self.counters)

@@ -256,6 +256,14 @@ class PlantNode(Node):
         self.limit_state = (False, False)
         self.last_stats: dict[str, Any] = {}
         self._resend_cache: dict[int, tuple[Any, ...]] = {}
+        # One message object per topic, refilled every tick (cheaper than building new ones).
+        self._m_enc = EncoderReading(counts_per_rev=int(self.params.encoder.counts_per_rev))
+        self._m_sg = StrainGaugeReading()
+        self._m_js = JointState(name=["hub"])
+        self._m_gt = PlantGroundTruth(model=str(v["model"]))
+        for m in (self._m_enc, self._m_sg, self._m_js, self._m_gt):
+            m.header.frame_id = "hub"
+        self._m_clock = Clock()
         self.create_timer(float(v["diagnostics_period_s"]), self._publish_diagnostics)
         self.get_logger().info(
             f"plant ready: preset {v['preset']}, {v['model']}, {1.0 / self.dt_s:.0f} Hz, "
@@ -418,46 +426,28 @@ class PlantNode(Node):
     def _sample_and_publish(self, j: int) -> None:
         """Sample the sensors from x_j and publish tick j's messages (cached for resends)."""
         ns = self._now_ns_for_tick(j)
-        stamp = _stamp(ns)
         self.last_stamp_ns = ns
         sensed = self.plant.sense(self.x)
         truth = self.plant.truth(self.x)
-        enc = EncoderReading(
-            tick=j,
-            counts=int(sensed.encoder_counts[0]),
-            counts_per_rev=int(self.params.encoder.counts_per_rev),
-            angle_rad=float(sensed.encoder_angle_rad[0]),
-        )
-        sg = StrainGaugeReading(
-            tick=j,
-            bridge_voltage_v=float(sensed.bridge_voltage_v[0]),
-            tip_deflection_m=float(sensed.tip_deflection_m[0]),
-        )
-        js = JointState(
-            name=["hub"],
-            position=[float(sensed.encoder_angle_rad[0])],
-            velocity=[float(truth.hub_rate_rad_s[0])],
-            effort=[],
-        )
         low = bool(truth.limit_low[0])
         high = bool(truth.limit_high[0])
-        gt = PlantGroundTruth(
-            tick=j,
-            model=str(self.values["model"]),
-            hub_angle_rad=float(truth.hub_angle_rad[0]),
-            hub_rate_rad_s=float(truth.hub_rate_rad_s[0]),
-            coordinates=[float(c) for c in truth.coordinates[0]],
-            coordinate_rates=[float(c) for c in truth.coordinate_rates[0]],
-            tip_deflection_m=float(truth.tip_deflection_m[0]),
-            tip_position_m=float(truth.tip_position_m[0]),
-            armature_current_a=float(truth.armature_current_a[0]),
-            hub_torque_nm=float(truth.hub_torque_nm[0]),
-            limit_low=low,
-            limit_high=high,
+        sample = (
+            ns,
+            int(sensed.encoder_counts[0]),
+            float(sensed.encoder_angle_rad[0]),
+            float(sensed.bridge_voltage_v[0]),
+            float(sensed.tip_deflection_m[0]),
+            float(truth.hub_angle_rad[0]),
+            float(truth.hub_rate_rad_s[0]),
+            truth.coordinates[0].tolist(),
+            truth.coordinate_rates[0].tolist(),
+            float(truth.tip_deflection_m[0]),
+            float(truth.tip_position_m[0]),
+            float(truth.armature_current_a[0]),
+            float(truth.hub_torque_nm[0]),
+            low,
+            high,
         )
-        for msg in (enc, sg, js, gt):
-            msg.header.stamp = stamp
-            msg.header.frame_id = "hub"
         if low or high:
             self.counters["limit_ticks"] += 1
             if (low, high) != self.limit_state:
@@ -465,24 +455,66 @@ class PlantNode(Node):
                 side = "low" if low else "high"
                 self.get_logger().warning(
                     f"limit switch {side} hit at tick {j}: hub held at the hard stop "
-                    f"({gt.hub_angle_rad:.4f} rad)"
+                    f"({sample[5]:.4f} rad)"
                 )
         self.limit_state = (low, high)
-        clock = Clock(clock=stamp) if self.pub_clock is not None else None
         if self.mode == "lockstep":
-            self._resend_cache[j] = (clock, enc, sg, js, gt)
+            self._resend_cache[j] = sample
             self._resend_cache.pop(j - 4, None)
-        self._publish(j, (clock, enc, sg, js, gt))
+        self._publish(j, sample)
 
     def _publish_cached(self, j: int) -> None:
         cached = self._resend_cache.get(j)
         if cached is not None:
             self._publish(j, cached, resend=True)
 
-    def _publish(self, j: int, msgs: tuple[Any, ...], resend: bool = False) -> None:
-        clock, enc, sg, js, gt = msgs
-        if clock is not None and self.pub_clock is not None:
-            self.pub_clock.publish(clock)
+    def _publish(self, j: int, sample: tuple[Any, ...], resend: bool = False) -> None:
+        """Fill the node's reusable messages with tick j's ``sample`` and publish them."""
+        (
+            ns,
+            counts,
+            angle,
+            bridge,
+            defl,
+            theta,
+            rate,
+            q,
+            qd,
+            y_tip,
+            p_tip,
+            current,
+            torque,
+            low,
+            high,
+        ) = sample
+        stamp = _stamp(ns)
+        enc, sg, js, gt = self._m_enc, self._m_sg, self._m_js, self._m_gt
+        enc.header.stamp = stamp
+        enc.tick = j
+        enc.counts = counts
+        enc.angle_rad = angle
+        sg.header.stamp = stamp
+        sg.tick = j
+        sg.bridge_voltage_v = bridge
+        sg.tip_deflection_m = defl
+        js.header.stamp = stamp
+        js.position = [angle]
+        js.velocity = [rate]
+        gt.header.stamp = stamp
+        gt.tick = j
+        gt.hub_angle_rad = theta
+        gt.hub_rate_rad_s = rate
+        gt.coordinates = q
+        gt.coordinate_rates = qd
+        gt.tip_deflection_m = y_tip
+        gt.tip_position_m = p_tip
+        gt.armature_current_a = current
+        gt.hub_torque_nm = torque
+        gt.limit_low = low
+        gt.limit_high = high
+        if self.pub_clock is not None:
+            self._m_clock.clock = stamp
+            self.pub_clock.publish(self._m_clock)
         if j < self.pub_time.size and not resend:
             self.pub_time[j] = time.perf_counter()
         self.pub_encoder.publish(enc)
