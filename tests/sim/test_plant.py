@@ -312,3 +312,21 @@ def test_drive_accepts_scalars_for_batch_of_one(link2: PlantParams) -> None:
         np.testing.assert_array_equal(plant.step(x, d), ref)
     with pytest.raises(PlantError, match=r"shape \(1,\)"):
         plant.step(x, np.array([1.0, 2.0]))
+
+
+def test_amm_and_fem_agree_dynamically_when_converged(link2: PlantParams) -> None:
+    # Two independent discretizations of the same beam: bang-bang response with enough modes
+    # and elements. The rigid-body angular momentum gives the mean final angle exactly.
+    drive = bangbang_drive(1.0, 1e-3, amplitude=0.05)
+    runs = {}
+    for cfg in (
+        ModelConfig(model="amm", n_modes=5, drive="torque"),
+        ModelConfig(model="fem", n_elements=12, drive="torque"),
+    ):
+        runs[cfg.model] = simulate_open_loop(Plant(link2, cfg, hard_stops=False), drive)
+    np.testing.assert_allclose(runs["amm"].hub_angle_rad, runs["fem"].hub_angle_rad, atol=5e-6)
+    np.testing.assert_allclose(runs["amm"].tip_position_m, runs["fem"].tip_position_m, atol=2e-6)
+    L = link2.link.length_m
+    J = link2.hub_inertia_kg_m2 + link2.link.rho_A * L**3 / 3 + link2.payload.tip_mass_kg * L**2
+    mean_final = np.mean(runs["amm"].hub_angle_rad[800:, 0])
+    assert mean_final == pytest.approx(0.05 * 0.3**2 / J, rel=2e-4)
