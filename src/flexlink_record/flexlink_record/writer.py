@@ -111,8 +111,6 @@ class WriterOptions:
 class _Channel:
     record: TopicRecord
     channel_id: int
-    first_ns: int = -1
-    last_ns: int = -1
 
 
 @dataclass
@@ -162,7 +160,7 @@ class BagWriter:
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         self._state = _State()
-        self._by_id: dict[int, _Channel] = {}
+        self._records: dict[int, TopicRecord] = {}
         self._stream: BinaryIO | None = None
         self._writer: Writer | None = None
         self._chunk_opened = 0.0
@@ -283,7 +281,7 @@ class BagWriter:
         record = TopicRecord(name, msgtype, list(qos), digest)
         channel = _Channel(record, channel_id)
         self._state.channels[name] = channel
-        self._by_id[channel_id] = channel
+        self._records[channel_id] = record
         return int(channel_id)
 
     def write(
@@ -305,7 +303,7 @@ class BagWriter:
         writer = self._writer
         if writer is None:
             raise BagWriteError(f"bag {self.path} is closed")
-        channel = self._by_id[channel_id]
+        record = self._records[channel_id]
         try:
             writer.add_message(
                 channel_id,
@@ -315,14 +313,12 @@ class BagWriter:
             )
         except OSError as exc:
             raise BagWriteError(f"writing bag {self.path} failed: {exc}") from exc
-        channel.record.message_count += 1
-        if channel.first_ns < 0:
-            channel.first_ns = log_time_ns
-        channel.last_ns = log_time_ns
+        record.message_count += 1
         state = self._state
-        if state.start_ns < 0 or log_time_ns < state.start_ns:
+        if state.count == 0 or log_time_ns < state.start_ns:
             state.start_ns = log_time_ns
-        state.end_ns = max(state.end_ns, log_time_ns)
+        if log_time_ns > state.end_ns:  # noqa: PLR1730 - faster than max() on the hot path
+            state.end_ns = log_time_ns
         state.count += 1
         if not self._chunk_has_data:
             self._chunk_has_data = True
@@ -365,12 +361,7 @@ class BagWriter:
     def flush_chunk(self) -> None:
         """Close the open chunk now and write it (and its message indexes) to the file."""
         writer = self._live()
-        # The mcap Writer closes chunks by size only; its chunk finaliser is private
-        # (mcap 1.x: Writer.__finalize_chunk). It is what finish() and add_message() call.
-        finalize = getattr(writer, "_Writer__finalize_chunk", None)
-        if finalize is None:  # pragma: no cover - a future mcap without it
-            raise BagWriteError("this mcap version cannot close a chunk on time")
-        self._guard(finalize)
+        self._guard(writer.flush)  # closes the chunk in progress, writes and flushes
         self._chunk_has_data = False
         self._sync(force=self.options.fsync_period_s == 0.0)
 
