@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import threading
 import time
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -166,6 +167,9 @@ class BagWriter:
         self._chunk_opened = 0.0
         self._chunk_has_data = False
         self._last_fsync = 0.0
+        self._fsync_stop = threading.Event()
+        self._fsync_thread: threading.Thread | None = None
+        self._fsync_error: OSError | None = None
         self._chunk_duration = self.options.chunk_duration_s
         self._open()
 
@@ -355,8 +359,9 @@ class BagWriter:
         now = time.monotonic() if now is None else now
         if self._chunk_has_data and now - self._chunk_opened >= self._chunk_duration:
             self.flush_chunk()
-        elif now - self._last_fsync >= max(self.options.fsync_period_s, 0.05):
-            self._sync(force=True)
+        if self._fsync_error is not None:
+            error, self._fsync_error = self._fsync_error, None
+            raise BagWriteError(f"writing bag {self.path} failed: {error}")
 
     def flush_chunk(self) -> None:
         """Close the open chunk now and write it (and its message indexes) to the file."""
@@ -366,17 +371,30 @@ class BagWriter:
         self._sync(force=self.options.fsync_period_s == 0.0)
 
     def _sync(self, *, force: bool) -> None:
+        """Hand the buffered bytes to the OS; fsync inline only when ``force``.
+
+        The periodic fsync runs in a background thread (:meth:`_fsync_loop`; ``os.fsync``
+        releases the GIL), so a slow disk never blocks the recorder's callbacks.
+        """
         stream = self._stream
         if stream is None:
             return
-        now = time.monotonic()
         try:
             stream.flush()
-            if force or now - self._last_fsync >= self.options.fsync_period_s:
+            if force:
                 os.fsync(stream.fileno())
-                self._last_fsync = now
+                self._last_fsync = time.monotonic()
         except OSError as exc:
             raise BagWriteError(f"writing bag {self.path} failed: {exc}") from exc
+
+    def _fsync_loop(self, fd: int, period_s: float) -> None:
+        while not self._fsync_stop.wait(period_s):
+            try:
+                os.fsync(fd)
+            except OSError as exc:
+                self._fsync_error = exc
+                return
+            self._last_fsync = time.monotonic()
 
     # -- summary ---------------------------------------------------------------------------
     @property
@@ -406,6 +424,9 @@ class BagWriter:
         stream, self._stream = self._stream, None
         if writer is None or stream is None:
             return
+        self._fsync_stop.set()
+        if self._fsync_thread is not None:
+            self._fsync_thread.join()
         try:
             writer.finish()
             stream.flush()
