@@ -131,7 +131,8 @@ def run_nevergrad(tr: Tracker, seed: int) -> None:
 
     param = ng.p.Array(shape=(3,)).set_bounds(LO, HI)
     param.random_state = np.random.RandomState(seed)
-    opt = ng.optimizers.NGOpt(parametrization=param, budget=tr.budget, num_workers=50)
+    # TwoPointsDE, not NGOpt: NGOpt's metamodel raises a TypeError in nevergrad 1.0.12 here
+    opt = ng.optimizers.TwoPointsDE(parametrization=param, budget=tr.budget, num_workers=50)
     while tr.evals < tr.budget:
         cands = [opt.ask() for _ in range(min(50, tr.budget - tr.evals))]
         f = tr(np.array([c.value for c in cands]))
@@ -139,20 +140,29 @@ def run_nevergrad(tr: Tracker, seed: int) -> None:
             opt.tell(c, float(v))
 
 
-def comparison(backend: BatchBackend, seeds: int, budget: int, settings: Any) -> dict[str, Any]:
+def comparison(
+    backend: BatchBackend, seeds: int, budget: int, settings: Any, only: list[str] | None
+) -> dict[str, Any]:
     runners = {
         "thesis_ga": lambda tr, s: run_ours("ga", tr, s, settings),
         "thesis_bfo": lambda tr, s: run_ours("bfo", tr, s, settings),
         "pygad_ga": run_pygad,
         "scipy_de": run_de,
-        "nevergrad_ngopt": run_nevergrad,
+        "nevergrad_twopointsde": run_nevergrad,
     }
+    if only:
+        runners = {k: v for k, v in runners.items() if k in only}
     runs: dict[str, list[dict[str, Any]]] = {k: [] for k in runners}
+    errors: dict[str, str] = {}
     for name, fn in runners.items():
         for seed in range(seeds):
             tr = Tracker(backend, budget)
             t0 = time.perf_counter()
-            fn(tr, seed)
+            try:
+                fn(tr, seed)
+            except Exception as exc:  # a library failing is a result, not the end of the bench
+                errors[name] = f"{type(exc).__name__}: {exc}"
+                break
             runs[name].append(
                 {
                     "seed": seed,
@@ -169,8 +179,16 @@ def comparison(backend: BatchBackend, seeds: int, budget: int, settings: Any) ->
                 file=sys.stderr,
             )
     best = min(r["best_fitness"] for rs in runs.values() for r in rs)
-    out: dict[str, Any] = {"budget": budget, "seeds": seeds, "best_of_all": best, "methods": {}}
+    out: dict[str, Any] = {
+        "budget": budget,
+        "seeds": seeds,
+        "best_of_all": best,
+        "methods": {},
+        "errors": errors,
+    }
     for name, rs in runs.items():
+        if not rs:
+            continue
         for r in rs:
             hit = [e for e, b in r.pop("trace") if b <= 1.01 * best]
             r["evals_to_1pct_of_best"] = hit[0] if hit else None
@@ -347,19 +365,22 @@ def main() -> int:
     ap.add_argument("--dlsim-episodes", type=int, default=500)
     ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")
     ap.add_argument("--skip-comparison", action="store_true")
+    ap.add_argument("--methods", default=None, help="comma-separated subset of the comparison")
     args = ap.parse_args()
     settings = load_tuning_settings()
     backend = BatchBackend(settings.episode, settings.fitness)
     result: dict[str, Any] = {"bench": "tuning", "cpu_count": os.cpu_count()}
     result["thesis_gains"] = thesis_gains(backend)
     result["speed"] = speed(backend, args.dlsim_episodes)
+    print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:
             result["graph"] = graph_speed(backend, 3)
         except Exception as exc:  # report, do not hide the rest of the bench
             result["graph"] = {"error": f"{type(exc).__name__}: {exc}"}
     if not args.skip_comparison:
-        result["comparison"] = comparison(backend, args.seeds, args.budget, settings)
+        only = args.methods.split(",") if args.methods else None
+        result["comparison"] = comparison(backend, args.seeds, args.budget, settings, only)
     print(json.dumps(jsonable(result), indent=1))
     return 0
 
