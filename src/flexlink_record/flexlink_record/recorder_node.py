@@ -13,6 +13,7 @@ node under ``parameter_namespace`` into ``flexlink_parameters``. Ctrl-C / SIGTER
 
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import sys
@@ -324,6 +325,10 @@ def main(args: Sequence[str] | None = None) -> int:
         else:
             executor = SingleThreadedExecutor()
         executor.add_node(node)
+        # The hot path allocates no reference cycles: keep the start-up objects out of the
+        # cyclic collector and make its passes rare, so no collection pauses the callbacks.
+        gc.freeze()
+        gc.set_threshold(100_000, 50, 100)
         while not stop.is_set() and rclpy.ok() and node.failed is None:
             executor.spin_once(timeout_sec=0.05)
         if node.failed is not None:
