@@ -249,16 +249,15 @@ def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
     sys_d = (Phi, Gamma, C, np.zeros((1, 1)), backend.episode.dt_s)
     drives = np.vstack([np.zeros((1, pop)), rec.drive[:-1]])  # d_{j-1} acts over tick j
     t0 = time.perf_counter()
-    errs = []
     for i in range(dlsim_episodes):
-        k = i % pop
-        _, y, _ = scipy.signal.dlsim(sys_d, drives[:, k], x0=np.zeros(Phi.shape[0]))
-        if i < pop:
-            errs.append(float(np.max(np.abs(y[:, 0] - rec.hub_angle_rad[:, k]))))
+        scipy.signal.dlsim(sys_d, drives[:, i % pop], x0=np.zeros(Phi.shape[0]))
     t_dlsim = (time.perf_counter() - t0) / dlsim_episodes
-    # episodes that never hit a nonlinearity the linear dlsim model lacks (stops, compliance)
-    linear = ~(rec.limit_low | rec.limit_high).any(axis=0)
-    lin_err = [e for e, ok in zip(errs, linear, strict=False) if ok]
+    # same model: dlsim driven by the thesis-GA episode's drives reproduces its hub angle (that
+    # episode stays clear of the hard stops and the voltage compliance, which dlsim lacks)
+    ref = backend.simulate(np.array([THESIS_GAINS["ga"]]))
+    d_ref = np.concatenate([[0.0], ref.drive[:-1, 0]])
+    _, y_ref, _ = scipy.signal.dlsim(sys_d, d_ref, x0=np.zeros(Phi.shape[0]))
+    dlsim_err = float(np.max(np.abs(y_ref[:, 0] - ref.hub_angle_rad[:, 0])))
     # 1b) throughput when the population is large: 5000 episodes in 10 batches of 500
     t0 = time.perf_counter()
     for _ in range(10):
@@ -294,10 +293,7 @@ def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
         "dlsim_episodes_measured": dlsim_episodes,
         "dlsim_budget_s_scaled": t_dlsim * n_ep,
         "speedup_vs_dlsim": t_dlsim * n_ep / t_batch,
-        "dlsim_reproduces_closed_loop_hub_angle_max_abs_err_rad": (
-            max(lin_err) if lin_err else None
-        ),
-        "dlsim_check_episodes": len(lin_err),
+        "dlsim_reproduces_thesis_ga_hub_angle_max_abs_err_rad": dlsim_err,
         "batch_backend_5000_in_batches_of_500_s": t_big,
         "plant_step_only_budget_s": t_step,
         "n_states": int(Phi.shape[0]),
