@@ -142,3 +142,16 @@ def test_interrupted_in_process_run_resumes_to_the_same_end(tmp_path: Path) -> N
         (tmp_path / "full" / "history.json").read_text()
     )
     assert asdict(settings.bfo)["n_chemotactic"] == 4
+
+
+def test_dask_executor_gives_the_same_numbers() -> None:
+    distributed = pytest.importorskip("distributed")
+    x = np.random.default_rng(1).uniform(0, 5, size=(9, 3))
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        ex, chunks, close = make_executor("dask", workers=3, scheduler=cluster.scheduler_address)
+        try:
+            np.testing.assert_array_equal(PoolEvaluator(sphere, ex, chunks)(x), sphere(x))
+        finally:
+            close()
