@@ -6,7 +6,9 @@ Prints one JSON object. Measured side by side in one run (machine load affects a
   ``margin`` before each, then busy-wait): the machine's own limit for wake-up lateness and for
   ticks more than 500 us late (VM preemption);
 - ``realtime`` and ``lockstep`` episodes of the real graph (plant, amplifier, controller; no
-  recorder), ``multi_process`` (one process per node) and ``composed`` (one process): tick
+  recorder), ``multi_process`` (one process per node), ``composed`` (one process) and
+  ``multi_process_bridge`` (one process per node plus the Foxglove bridge, with a WebSocket client
+  subscribed to every ``/flexlink`` topic as the Foxglove app with the layout open would be): tick
   wake-up lateness and period jitter p50/p99/max, sensor-to-drive loop latency p50/p99/max
   (the plant's own measurement: drive tick j arrival minus tick j publish), late ticks (drive
   not the answer to the previous tick), overrun ticks (woken > 500 us late), CPU per node
@@ -23,6 +25,7 @@ import json
 import math
 import os
 import platform
+import socket
 import sys
 import tempfile
 import time
@@ -34,6 +37,7 @@ import psutil
 from flexlink_bringup.episode import EpisodeClient, init_context, make_executor
 from flexlink_bringup.graph import GraphOptions, config_path, ros_args, write_overrides
 from flexlink_bringup.launcher import Launcher, ProcessSpec
+from flexlink_record.foxglove_bridge import FoxgloveWatcher
 from flexlink_sim.node_support import percentiles_us
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,10 +85,20 @@ def _cpu(pids: dict[str, int]) -> dict[str, float]:
     return out
 
 
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
 def graph_run(
-    mode: str, composed: bool, duration_s: float, setpoint: float, tmp: Path
+    mode: str, composed: bool, duration_s: float, setpoint: float, tmp: Path, *,
+    bridge: bool = False,
 ) -> dict[str, Any]:
-    """Start the graph, run one episode, return the plant's statistics and CPU per process."""
+    """Start the graph, run one episode, return the plant's statistics and CPU per process.
+
+    ``bridge``: also run ``foxglove_bridge`` with a client subscribed to every /flexlink topic.
+    """
     opts = GraphOptions(
         mode=mode,
         composed=composed,
@@ -104,6 +118,12 @@ def graph_run(
             ProcessSpec("amplifier", "flexlink_sim", "amplifier", args),
             ProcessSpec("controller", "flexlink_control", "controller", args),
         ]
+    port = _free_port()
+    if bridge:
+        bridge_args = (*args, "-p", f"port:={port}")
+        specs.append(
+            ProcessSpec("foxglove_bridge", "flexlink_record", "foxglove_bridge", bridge_args)
+        )
     log = (tmp / "nodes.log").open("ab")
     with Launcher(specs, stdout=log, stderr=log) as launcher:
         context = init_context()
@@ -124,12 +144,24 @@ def graph_run(
             client.reset(executor, setpoint_rad=setpoint, duration_s=duration_s)
             client.set_controller(executor, theta_d=setpoint)
             client.enable_amplifier(executor)
+            watcher = FoxgloveWatcher(port, topic_prefixes=("/flexlink/",)) if bridge else None
+            if watcher is not None:  # connect, then wait for the bridge's ROS subscriptions
+                before = client.count_subscribers("/flexlink/encoder")
+                watcher.__enter__()
+                until = time.monotonic() + 10.0
+                while client.count_subscribers("/flexlink/encoder") <= before:
+                    if time.monotonic() > until:
+                        raise RuntimeError("the bridge did not subscribe /flexlink/encoder")
+                    executor.spin_once(timeout_sec=0.05)
             pids = launcher.pids()
             cpu0 = _cpu(pids)
             t0 = time.perf_counter()
             result = client.run(executor, duration_s=duration_s, drain_s=0.0)
             wall = time.perf_counter() - t0
             cpu1 = _cpu(pids)
+            bridged = watcher.messages if watcher is not None else None
+            if watcher is not None:
+                watcher.close()
         finally:
             executor.remove_node(client)
             client.destroy_node()
@@ -151,6 +183,7 @@ def graph_run(
         "resends": s.get("resends"),
         "cpu_pct_per_process": cpu,
         "cpu_pct_total": float(sum(cpu.values())),
+        **({"bridge_messages_to_client": bridged} if bridge else {}),
     }
 
 
@@ -182,6 +215,12 @@ def main() -> None:
                 out[mode][key] = graph_run(mode, composed, args.duration, args.setpoint, tmp)
             except Exception as exc:
                 out[mode][key] = {"success": False, "reason": repr(exc)}
+        try:
+            out[mode]["multi_process_bridge"] = graph_run(
+                mode, False, args.duration, args.setpoint, tmp, bridge=True
+            )
+        except Exception as exc:
+            out[mode]["multi_process_bridge"] = {"success": False, "reason": repr(exc)}
     bare = out["bare_loop"]
     checks: dict[str, Any] = {}
     for key in ("multi_process", "composed"):
