@@ -70,6 +70,7 @@ class PlantProcess:
     executable: str
     params: dict[str, Any]
     node_name: str
+    extra_args: tuple[str, ...] = ()
     proc: subprocess.Popen[bytes] | None = None
     log_path: Path | None = None
 
@@ -78,7 +79,14 @@ class PlantProcess:
         self.log_path = log_dir / f"{self.package}_{self.executable}.log"
         log = self.log_path.open("wb")
         self.proc = subprocess.Popen(
-            [str(exe), "--ros-args", "-r", f"__ns:={NAMESPACE}", *param_args(self.params)],
+            [
+                str(exe),
+                "--ros-args",
+                "-r",
+                f"__ns:={NAMESPACE}",
+                *self.extra_args,
+                *param_args(self.params),
+            ],
             stdout=log,
             stderr=subprocess.STDOUT,
             env=dict(os.environ),
