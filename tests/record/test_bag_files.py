@@ -8,11 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import Episode, write_episode_bag
 from flexlink_record.errors import BagExistsError, BagReadError, BagWriteError
-from flexlink_record.info import bag_info, format_info, read_tick, tick_layout
+from flexlink_record.info import bag_info, episode_starts, format_info, read_tick, tick_layout
 from flexlink_record.metadata import default_qos
 from flexlink_record.msgdefs import message_definition
 from flexlink_record.reader import BagReader
@@ -279,3 +280,9 @@ def test_synthetic_episode_bag_round_trip(tmp_path: Path, episode: Episode) -> N
         assert reader.topics["/flexlink/encoder"].message_count == episode.tick.size
         angles = [m.angle_rad for _, m in reader.decoded(["/flexlink/encoder"])]
     assert angles == episode.hub_angle_rad.tolist()
+
+
+def test_resent_readings_are_duplicates_not_episodes() -> None:
+    ticks = np.array([0, 1, 2, 3, 2, 3, 4, 5, 4, 5, 6, 0, 1, 2, 40, 41, 3, 4], dtype=np.int64)
+    assert episode_starts(ticks).tolist() == [0, 11, 16]
+    assert episode_starts(np.zeros(0, dtype=np.int64)).tolist() == []

@@ -3,8 +3,10 @@
 Per-tick topics (a type whose first fields are ``std_msgs/Header header`` and ``uint64 tick``,
 e.g. ``flexlink_msgs/EncoderReading``) are checked tick by tick: the tick is read straight from
 the CDR bytes (no full decode), episodes are split where the tick goes back (a reset), and a
-missed tick is a tick index inside an episode's range that never arrived. Other topics get a
-timing check: an interval longer than ``gap_factor`` times the median interval is a gap.
+missed tick is a tick index inside an episode's range that never arrived; a tick that steps
+back by at most ``RESEND_WINDOW`` is a resent reading (a duplicate), not a new episode. Other
+topics get a timing check: an interval longer than ``gap_factor`` times the median interval is a
+gap.
 Pure library.
 """
 
@@ -19,7 +21,16 @@ import numpy as np
 
 from flexlink_record.reader import BagReader
 
-__all__ = ["BagInfo", "TopicStats", "bag_info", "format_info", "read_tick", "tick_layout"]
+__all__ = [
+    "RESEND_WINDOW",
+    "BagInfo",
+    "TopicStats",
+    "bag_info",
+    "episode_starts",
+    "format_info",
+    "read_tick",
+    "tick_layout",
+]
 
 _MAX_GAPS = 20
 
@@ -129,11 +140,29 @@ class BagInfo:
         return out
 
 
+#: A tick that goes back by at most this much is a resent reading (the plant's pipelined lockstep
+#: resends the last readings when a drive is late), not a new episode.
+RESEND_WINDOW = 16
+
+
+def episode_starts(ticks: np.ndarray) -> np.ndarray:
+    """Return the indices where a new episode starts in a tick sequence (always 0 first).
+
+    A new episode starts where the tick falls back to 0, or by more than ``RESEND_WINDOW``
+    (a reset); smaller steps back are resent readings of the same episode.
+    """
+    if ticks.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    step = np.diff(ticks.astype(np.int64))
+    prev = ticks[:-1]
+    new = ((ticks[1:] == 0) & (prev > 0)) | (step < -RESEND_WINDOW)
+    return np.concatenate([[0], np.flatnonzero(new) + 1]).astype(np.int64)
+
+
 def _tick_stats(stats: TopicStats, ticks: np.ndarray) -> None:
     if ticks.size == 0:
         return
-    breaks = np.flatnonzero(np.diff(ticks) < 0) + 1
-    segments = np.split(ticks, breaks)
+    segments = np.split(ticks, episode_starts(ticks)[1:])
     stats.episodes = len(segments)
     for seg in segments:
         unique = np.unique(seg)

@@ -11,7 +11,8 @@ Everything comes from what was *measured* and recorded (read only through
 - ``L`` [m]: ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``, else the run metadata
   (``link_length_m``, ``preset.link.length_m`` or ``link.length_m``), else the caller's value.
 
-An episode is a run of increasing ticks; a bag holding several (a reset sets the tick back to 0)
+An episode is a run of ticks (see :func:`flexlink_record.info.episode_starts`: a reset sets the
+tick back to 0; resent readings are duplicates, the first copy counts); a bag holding several
 reports the last one unless told otherwise. The metrics are
 :func:`flexlink_tuning.metrics.step_metrics` (rise 10-90 %, settling 2 %, peak time, overshoot,
 steady-state error) of the tip position towards ``L * theta_d`` (Table 4.1) and of the hub angle
@@ -34,7 +35,7 @@ from flexlink_tuning.metrics import StepMetrics, step_metrics
 from numpy.typing import NDArray
 
 from flexlink_record.errors import ReportError
-from flexlink_record.info import read_tick
+from flexlink_record.info import episode_starts, read_tick
 from flexlink_record.reader import BagReader
 
 __all__ = [
@@ -141,7 +142,7 @@ def _one_topic(reader: BagReader, msgtype: str, wanted: str | None, what: str) -
 def _episodes(ticks: NDArray[np.int64]) -> list[slice]:
     if ticks.size == 0:
         return []
-    cuts = [0, *(np.flatnonzero(np.diff(ticks) < 0) + 1).tolist(), int(ticks.size)]
+    cuts = [*episode_starts(ticks).tolist(), int(ticks.size)]
     return [slice(a, b) for a, b in pairwise(cuts)]
 
 

@@ -1,0 +1,83 @@
+"""End to end with the real graph: ``flexlink up`` in lockstep records a bag whose report equals
+the metrics of the offline simulation of the same episode (the plant's own record)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import executable
+from flexlink_bringup.graph import config_path, params_for
+from flexlink_control.episode import simulate_episode
+from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
+from flexlink_record.info import bag_info
+from flexlink_record.report import report_bag
+from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.model import ModelConfig
+from flexlink_sim.params import load_preset
+from flexlink_sim.plant import Plant
+from flexlink_tuning.fitness import mise_fitness
+from flexlink_tuning.metrics import step_metrics
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+SETPOINT_RAD = 0.5
+DURATION_S = 1.5
+
+
+def _offline(files: list[Path]):  # the same construction as tests/nodes/test_lockstep_graph.py
+    plant_p = params_for(files, "plant")
+    ctrl_p = params_for(files, "controller")
+    amp_p = params_for(files, "amplifier")
+    params = load_preset(str(plant_p["preset"]))
+    dt = 1.0 / float(plant_p["sample_rate_hz"])
+    seed = int(plant_p["noise_seed"])
+    config = ModelConfig(model=plant_p["model"], n_modes=int(plant_p["n_modes"]),
+                         n_elements=int(plant_p["n_elements"]), drive=plant_p["drive"])  # fmt: skip
+    plant = Plant(params, config, dt, batch=1, noise_seed=seed if seed >= 0 else None)
+    controller = TipFeedbackController(
+        TipFeedbackGains(float(ctrl_p["kp"]), float(ctrl_p["kd"]), float(ctrl_p["kf"])),
+        dt_s=dt,
+        derivative_cutoff_hz=float(ctrl_p["derivative_cutoff_hz"]),
+        output_limit_v=float(ctrl_p["output_limit_v"]),
+    )
+    amplifier = Amplifier(params.amplifier, mode=amp_p["mode"], batch=1, dt_s=dt)
+    return simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
+
+
+def test_flexlink_up_bag_report_equals_the_offline_record(tmp_path: Path) -> None:
+    gains = ROOT / "config" / "gains" / "thesis_ga.yaml"
+    cli = executable("flexlink_bringup", "flexlink")
+    done = subprocess.run(
+        [sys.executable, cli, "up", "--mode", "lockstep", "--duration", str(DURATION_S),
+         "--setpoint", str(SETPOINT_RAD), "--gains", str(gains), "--runs-dir", str(tmp_path),
+         "--quiet"],
+        check=False, capture_output=True, text=True, timeout=240, env=dict(os.environ),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    (run_dir,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    bag = run_dir / "bag"
+    info = {t.name: t for t in bag_info(bag).topics}
+    ticks = round(DURATION_S * 1000)
+    for topic in ("/flexlink/encoder", "/flexlink/strain_gauge", "/flexlink/ground_truth"):
+        assert info[topic].missed_ticks == 0 and info[topic].episodes == 1, info[topic]
+        assert info[topic].count - info[topic].duplicate_ticks == ticks
+    files = [config_path("graph.yaml"), gains, run_dir / "overrides.yaml"]
+    rec = _offline(files)
+    report = report_bag(bag)
+    assert report.series.tick.size == ticks
+    target = rec.length_m * SETPOINT_RAD
+    assert report.series.link_length_m == pytest.approx(rec.length_m, rel=1e-12)
+    measured = rec.measured_tip_position_m[:, 0]
+    want_tip = step_metrics(rec.time_s, measured, target).as_dict()
+    want_hub = step_metrics(rec.time_s, rec.encoder_angle_rad[:, 0], SETPOINT_RAD).as_dict()
+    for key, value in want_tip.items():
+        assert report.tip.as_dict()[key] == pytest.approx(value, rel=1e-6, abs=1e-9, nan_ok=True)
+    for key, value in want_hub.items():
+        assert report.hub.as_dict()[key] == pytest.approx(value, rel=1e-6, abs=1e-9, nan_ok=True)
+    assert report.fitness_m2s == pytest.approx(float(mise_fitness(rec.time_s, measured, target)),
+                                               rel=1e-6)  # fmt: skip
