@@ -34,14 +34,18 @@ def _wait_exit(proc: subprocess.Popen[bytes], timeout_s: float) -> float:
 
 
 @pytest.mark.parametrize(
-    ("mode", "sig"),
-    [("realtime", signal.SIGTERM), ("lockstep", signal.SIGINT)],
-    ids=["realtime-SIGTERM", "lockstep-SIGINT"],
+    ("mode", "sig", "composed"),
+    [
+        ("realtime", signal.SIGTERM, False),
+        ("lockstep", signal.SIGINT, False),
+        ("lockstep", signal.SIGTERM, True),
+    ],
+    ids=["realtime-SIGTERM", "lockstep-SIGINT", "composed-lockstep-SIGTERM"],
 )
 def test_every_node_exits_within_2_s_of_a_signal_during_an_episode(
-    tmp_path: Path, mode: str, sig: signal.Signals
+    tmp_path: Path, mode: str, sig: signal.Signals, composed: bool
 ) -> None:
-    graph = start_graph(tmp_path, mode=mode)
+    graph = start_graph(tmp_path, mode=mode, composed=composed)
     try:
         graph.client.reset(graph.executor, setpoint_rad=0.2, duration_s=0.0)
         graph.client.set_controller(graph.executor, theta_d=0.2)
