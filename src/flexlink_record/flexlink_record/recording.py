@@ -31,8 +31,15 @@ __all__ = [
     "subscription_policy",
 ]
 
-#: Topics recorded by default (issue 5): the whole graph plus the standard shared topics.
-DEFAULT_INCLUDE: tuple[str, ...] = ("/flexlink/*", "/clock", "/diagnostics", "/rosout")
+#: Topics recorded by default (issue 5): the whole graph plus the standard shared topics, and
+#: ``/parameter_events`` so that gain changes during a run (the tuner) are in the bag too.
+DEFAULT_INCLUDE: tuple[str, ...] = (
+    "/flexlink/*",
+    "/clock",
+    "/diagnostics",
+    "/rosout",
+    "/parameter_events",
+)
 #: Never recorded by default: action internals (as rosbag2 hides them).
 DEFAULT_EXCLUDE: tuple[str, ...] = ("*/_action/*",)
 

@@ -160,6 +160,18 @@ def _link_length(run: dict[str, Any]) -> float | None:
     return None
 
 
+def _label(run: dict[str, Any], path: Path) -> str:
+    """Legend text: run metadata ``label``, ``method`` or ``scenario``, else the bag's name."""
+    for key in ("label", "method"):
+        if run.get(key):
+            return str(run[key])
+    if run.get("scenario") and run["scenario"] != "run":
+        return str(run["scenario"])
+    if path.name == "bag":  # flexlink up: <runs>/<time>_<scenario>/bag
+        return path.resolve().parent.name
+    return path.name
+
+
 def load_episode(
     path: str | Path,
     *,
@@ -219,7 +231,7 @@ def load_episode(
                     (message.log_time_ns, float(decoded.hub_angle_rad),
                      float(decoded.tip_position_m))
                 )  # fmt: skip
-        name = label or str(run.get("label") or run.get("method") or Path(path).name)
+        name = label or _label(run, Path(path))
     if not enc:
         raise ReportError(f"bag {path}: no messages on {enc_topic}")
     e_tick = np.array([r[0] for r in enc], dtype=np.int64)
