@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import psutil
 import rclpy
@@ -44,7 +45,7 @@ from flexlink_msgs.msg import (
     StrainGaugeReading,
 )
 
-TOPICS = {
+TOPICS: dict[str, tuple[Any, Any]] = {
     "/flexlink/encoder": (EncoderReading, SENSOR_QOS),
     "/flexlink/strain_gauge": (StrainGaugeReading, SENSOR_QOS),
     "/flexlink/joint_states": (JointState, SENSOR_QOS),

@@ -63,23 +63,23 @@ def test_bag_reads_back_with_rosbags_and_mcap(tmp_path: Path) -> None:
         bag.add_run_metadata({"preset": "link1", "gains": {"kp": 17.9569}})
     # rosbags: metadata.yaml + storage, CDR through its own typestore
     store = get_typestore(Stores.ROS2_JAZZY)
-    with RosbagsReader(path) as reader:
-        assert reader.message_count == 550
-        counts = {c.topic: c.msgcount for c in reader.connections}
+    with RosbagsReader(path) as rosbag:
+        assert rosbag.message_count == 550
+        counts = {c.topic: c.msgcount for c in rosbag.connections}
         assert counts == {"/flexlink/encoder": 500, "/chatter": 50}
-        enc = next(c for c in reader.connections if c.topic == "/flexlink/encoder")
-        assert enc.ext.offered_qos_profiles[0].depth == 5
+        enc = next(c for c in rosbag.connections if c.topic == "/flexlink/encoder")
+        assert enc.ext.offered_qos_profiles[0].depth == 5  # type: ignore[union-attr]
         chats = [
-            store.deserialize_cdr(raw, c.msgtype).data
-            for c, _, raw in reader.messages()
+            store.deserialize_cdr(raw, c.msgtype).data  # type: ignore[attr-defined]
+            for c, _, raw in rosbag.messages()
             if c.topic == "/chatter"
         ]
         assert chats == [f"m{j}" for j in range(0, 500, 10)]
     # mcap + mcap_ros2: profile, encodings, schema text, decoding
     with (path / "bag_0.mcap").open("rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        assert reader.get_header().profile == "ros2"
-        summary = reader.get_summary()
+        mreader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert mreader.get_header().profile == "ros2"
+        summary = mreader.get_summary()
         assert summary is not None and summary.statistics is not None
         assert summary.statistics.message_count == 550
         assert summary.chunk_indexes, "chunked and indexed"
@@ -94,10 +94,11 @@ def test_bag_reads_back_with_rosbags_and_mcap(tmp_path: Path) -> None:
             assert "offered_qos_profiles" in channel.metadata
             assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
         ticks = [
-            msg.tick for _, ch, _, msg in reader.iter_decoded_messages(topics=["/flexlink/encoder"])
+            msg.tick
+            for _, ch, _, msg in mreader.iter_decoded_messages(topics=["/flexlink/encoder"])
         ]
         assert ticks == list(range(500))
-        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        meta = {m.name: m.metadata for m in mreader.iter_metadata()}
         assert meta["flexlink_run"]["preset"] == '"link1"'
 
 

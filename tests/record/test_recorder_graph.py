@@ -80,13 +80,13 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     for k in range(7):
         late.publish(String(data=f"late {k}"))
     spin_until(node, executor, lambda: False, 1.0)  # serve the parameter services, let it drain
-    assert recorder.stop(signal.SIGINT) == 0, recorder.output()  # type: ignore[attr-defined]
+    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
     executor.remove_node(node)
     node.destroy_node()
 
     bag = tmp_path / "bag"
-    with RosbagsReader(bag) as reader:  # rosbags reads metadata.yaml + MCAP
-        counts = {c.topic: c.msgcount for c in reader.connections}
+    with RosbagsReader(bag) as rosbag:  # rosbags reads metadata.yaml + MCAP
+        counts = {c.topic: c.msgcount for c in rosbag.connections}
     assert counts["/flexlink/encoder"] == n
     assert counts["/flexlink/strain_gauge"] == n
     assert counts["/flexlink/motor_voltage"] == n
@@ -126,7 +126,7 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
     sent = _deadline_publish(1500, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
     t_kill = time.time()
-    assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL  # type: ignore[attr-defined]
+    assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL
     executor.remove_node(node)
     node.destroy_node()
     assert not (tmp_path / "bag" / "metadata.yaml").exists()

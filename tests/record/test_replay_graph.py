@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -81,17 +82,24 @@ def _subscriber(context: object) -> tuple[Node, SingleThreadedExecutor, list, li
     got: list[tuple[int, int]] = []
     setpoints: list[float] = []
     clocks: list[int] = []
+
+    def on_encoder(m: Any, info: Any) -> None:
+        got.append((m.tick, info["source_timestamp"]))
+
+    def on_setpoint(m: Any) -> None:
+        setpoints.append(m.hub_angle_rad)
+
+    def on_clock(m: Any) -> None:
+        clocks.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec)
+
     node.create_subscription(
-        EncoderReading, "/flexlink/encoder",
-        lambda m, info: got.append((m.tick, info["source_timestamp"])), DEEP_BEST_EFFORT,
-    )  # fmt: skip
-    node.create_subscription(Setpoint, "/flexlink/setpoint",
-                             lambda m: setpoints.append(m.hub_angle_rad), LATCHED_QOS)  # fmt: skip
-    node.create_subscription(
-        Clock, "/clock",
-        lambda m: clocks.append(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-        QoSProfile(depth=1000),
-    )  # fmt: skip
+        EncoderReading,
+        "/flexlink/encoder",
+        on_encoder,  # type: ignore[arg-type]  # rclpy's stub omits the (msg, info) form
+        DEEP_BEST_EFFORT,
+    )
+    node.create_subscription(Setpoint, "/flexlink/setpoint", on_setpoint, LATCHED_QOS)
+    node.create_subscription(Clock, "/clock", on_clock, QoSProfile(depth=1000))
     return node, executor, got, setpoints, clocks
 
 
