@@ -140,3 +140,21 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     must_have = sum(1 for t in sent if t < t_kill - bound_s)
     assert len(ticks) >= must_have, (len(ticks), must_have)
     assert must_have > 1000
+
+
+def test_recorder_refuses_an_unwritable_output_dir_at_start(start_node: object) -> None:
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder", "-p", "output_dir:=/proc/flexlink", "-p", "bag_name:=bag"
+    )
+    assert recorder.proc.wait(timeout=30) == 2
+    out = recorder.output()
+    assert "cannot create bag" in out and "/proc" in out, out
+
+
+def test_recorder_refuses_an_existing_bag(tmp_path: Path, start_node: object) -> None:
+    (tmp_path / "bag").mkdir()
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder", "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag"
+    )
+    assert recorder.proc.wait(timeout=30) == 2
+    assert "refusing to overwrite" in recorder.output()
