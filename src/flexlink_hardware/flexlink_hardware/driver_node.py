@@ -34,6 +34,7 @@ from flexlink_sim.node_support import (
     validate_parameters,
 )
 from flexlink_sim.plant_node import PlantNode, _stamp
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -190,7 +191,10 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
     def _build_physics(self) -> None:
         """Plant node hook: the preset and model as the plant has them, plus the board."""
         super()._build_physics()
-        self.dv = declare_parameters(self, DRIVER_PARAMS)
+        try:
+            self.dv = declare_parameters(self, DRIVER_PARAMS)
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise ValueError(f"driver: {exc}") from exc  # run_nodes: message, exit code 2
         self._fault_armed = self.dv["sim_fault"] != "none"
         self.add_on_set_parameters_callback(self._on_set_driver_parameters)
         if self.values["drive"] != "current":
