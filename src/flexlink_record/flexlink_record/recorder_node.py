@@ -329,8 +329,12 @@ def main(args: Sequence[str] | None = None) -> int:
         # cyclic collector and make its passes rare, so no collection pauses the callbacks.
         gc.freeze()
         gc.set_threshold(100_000, 50, 100)
-        while not stop.is_set() and rclpy.ok() and node.failed is None:
-            executor.spin_once(timeout_sec=0.05)
+        spins = 0
+        while not stop.is_set() and node.failed is None:
+            executor.spin_once(timeout_sec=0.05)  # one event per call: one message, usually
+            spins += 1
+            if spins & 255 == 0 and not rclpy.ok():  # rclpy.ok() costs ~2 us: not per message
+                break
         if node.failed is not None:
             code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
