@@ -184,7 +184,12 @@ def main(args: argparse.Namespace) -> int:
                     time.sleep(0.2)
                 _log(f"a node exited: {launcher.exited()}")
                 return 1
-            return _episode(args, launcher, files, run_dir if args.record else None)
+            code = _episode(args, launcher, files, run_dir if args.record else None)
+            recorded = args.record and "recorder" not in launcher.skipped
+        # The children have stopped: the recorder has closed its bag.
+        if recorded and args.report:
+            _plot(run_dir, scenario)
+        return code
     except _TerminatedError:
         _log("SIGTERM: graph stopped")
         return 143
@@ -285,6 +290,22 @@ def _episode(
         else:
             print(f"  bag: {run_dir / 'bag'}; parameters: {run_dir}")
     return 0 if result.success else 1
+
+
+def _plot(run_dir: Path, scenario: str) -> None:
+    """Draw the recorded episode (flexlink_record.plot, the five panels) into run_dir/plot.png."""
+    try:
+        from flexlink_record.plot import collect_bag, render, save_png  # noqa: PLC0415
+    except ImportError:
+        print("  plot: skipped (flexlink_record.plot is not installed)")
+        return
+    try:
+        data = collect_bag(run_dir / "bag", namespace="/flexlink")
+        path = save_png(render(data, title=scenario), run_dir / "plot.png")
+    except (ValueError, OSError) as exc:
+        print(f"  plot: not drawn ({exc})")
+        return
+    print(f"  plot: {path}")
 
 
 def _report(result: Any) -> None:
