@@ -1,0 +1,64 @@
+"""``flexlink up``: one episode end to end (its output), and bad input named without a traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from graph_harness import GA_GAINS
+
+pytestmark = pytest.mark.graph
+
+
+def _up(tmp_path: Path, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "flexlink_bringup.cli", "up", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def test_flexlink_up_runs_a_lockstep_step_and_reports_metrics(tmp_path: Path) -> None:
+    proc = _up(
+        tmp_path,
+        "--mode",
+        "lockstep",
+        "--duration",
+        "0.5",
+        "--setpoint",
+        "0.3",
+        "--gains",
+        str(GA_GAINS),
+        "--no-record",
+        "--report",
+        "--quiet",
+        "--composed",
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = proc.stdout
+    assert "episode: ok" in out
+    assert "ticks 500, late ticks 0" in out
+    assert "tip position p(L,t) [m]" in out and "hub angle theta [rad]" in out
+    assert "kp=17.9569" in proc.stderr
+    assert not (tmp_path / "runs").exists()  # --no-record writes no run directory
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--duration", "-1"], "--duration -1.0"),
+        (["--setpoint", "nan"], "--setpoint nan"),
+        (["--gains", "no_such_gains.yaml"], "no_such_gains.yaml"),
+        (["--domain-id", "400"], "--domain-id 400"),
+    ],
+)
+def test_bad_input_is_named_and_exits_2(tmp_path: Path, args: list[str], named: str) -> None:
+    proc = _up(tmp_path, *args, "--no-record", timeout=60.0)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert named in proc.stderr
+    assert "Traceback" not in proc.stderr
