@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,7 @@ from flexlink_bringup.graph import config_path, params_for
 from flexlink_control.episode import simulate_episode
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_record.info import bag_info
+from flexlink_record.reader import BagReader
 from flexlink_record.report import report_bag
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
@@ -21,6 +23,8 @@ from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
 from flexlink_tuning.fitness import mise_fitness
 from flexlink_tuning.metrics import step_metrics
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -66,6 +70,19 @@ def test_flexlink_up_bag_report_equals_the_offline_record(tmp_path: Path) -> Non
     for topic in ("/flexlink/encoder", "/flexlink/strain_gauge", "/flexlink/ground_truth"):
         assert info[topic].missed_ticks == 0 and info[topic].episodes == 1, info[topic]
         assert info[topic].count - info[topic].duplicate_ticks == ticks
+    # Every message decodes with rosbags (types from the bag's own definitions) and mcap_ros2.
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with RosbagsReader(bag) as rosbag:
+        for conn in rosbag.connections:
+            if conn.msgtype.startswith("flexlink_msgs/"):
+                store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        decoded = Counter(
+            c.topic for c, _, raw in rosbag.messages() if store.deserialize_cdr(raw, c.msgtype)
+        )
+    with BagReader(bag) as reader:
+        assert Counter(m.topic for m, obj in reader.decoded() if obj is not None) == decoded
+    assert decoded["/flexlink/encoder"] == info["/flexlink/encoder"].count
+    assert decoded["/flexlink/setpoint"] == 1
     files = [config_path("graph.yaml"), gains, run_dir / "overrides.yaml"]
     rec = _offline(files)
     report = report_bag(bag)
