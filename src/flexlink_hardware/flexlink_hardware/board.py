@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -57,7 +58,7 @@ class AnalogFormat:
     high_v: float
     bits: int
 
-    @property
+    @cached_property
     def lsb_v(self) -> float:
         """One code step [V]: ``(high_v - low_v) / 2**bits``."""
         return (self.high_v - self.low_v) / float(2**self.bits)

@@ -147,6 +147,9 @@ class ArmIO:
         self.command_v = 0.0
         self.connected = False
         self._last_counts: int | None = None
+        self._clocked = isinstance(board, ClockedBoard)  # runtime Protocol checks are slow
+        # eq. 3.41 through flexlink_sim.sensors is linear in the volts: evaluate it once
+        self._m_per_v = settings.deflection_m(1.0)
 
     # ------------------------------------------------------------------ connection, power
     def connect(self) -> None:
@@ -241,7 +244,7 @@ class ArmIO:
             counts=counts,
             angle_rad=counts * s.rad_per_count,
             bridge_voltage_v=bridge,
-            tip_deflection_m=s.deflection_m(bridge),
+            tip_deflection_m=bridge * self._m_per_v,
             limit_low=bool(lines[0]) == active,
             limit_high=bool(lines[1]) == active,
         )
@@ -280,14 +283,14 @@ class ArmIO:
     def write_volts(self, volts: float) -> None:
         """Write ``volts`` [V] to the amplifier command (clipped to the DAC rails)."""
         s = self.settings
-        v = float(np.clip(volts, s.dac.low_v, s.dac.high_v))
+        v = min(max(float(volts), s.dac.low_v), s.dac.high_v)
         self.board.write_analog_v([s.wiring.command_dac_channel], [v])
         self.command_v = v
 
     def advance(self) -> None:
         """Let an emulated arm run one period (no-op on a real board)."""
-        if isinstance(self.board, ClockedBoard):
-            self.board.advance(self.settings.dt_s)
+        if self._clocked:
+            self.board.advance(self.settings.dt_s)  # type: ignore[attr-defined]
 
     # ------------------------------------------------------------------ calibration
     def calibrate_strain_offset(

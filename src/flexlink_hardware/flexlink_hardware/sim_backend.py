@@ -44,7 +44,6 @@ from flexlink_hardware.board import (
     Q8_ENCODER_BITS,
     BoardError,
     BoardWiring,
-    wrap_counts,
 )
 
 __all__ = ["FAULTS", "SimBackend", "SimBoardState"]
@@ -149,7 +148,7 @@ class SimBackend:
         sensed = self.plant.sense(self.x)
         truth = self.plant.truth(self.x)
         self._snap_counts = int(sensed.encoder_counts[0])
-        self._snap_bridge_v = float(Q8_ADC.quantize(sensed.bridge_voltage_v)[0])
+        self._snap_bridge_v = Q8_ADC.quantize_scalar(float(sensed.bridge_voltage_v[0]))
         self._snap_limits = (bool(truth.limit_low[0]), bool(truth.limit_high[0]))
 
     def _zero_counters_at_power_up(self) -> None:
@@ -255,12 +254,15 @@ class SimBackend:
         ch = self._check_channels(channels, _N_ENCODERS, "encoder")
         hub = self._snap_counts
         enc = self.wiring.encoder_channel
-        counts = np.array(
-            [hub - int(self._counter_offset[c]) if c == enc else 0 for c in ch], dtype=np.int64
-        )
-        if self._fault == "counts_jump":
-            counts = counts + (1 << 20)
-        return wrap_counts(counts, Q8_ENCODER_BITS)
+        jump = (1 << 20) if self._fault == "counts_jump" else 0
+        half = 1 << (Q8_ENCODER_BITS - 1)
+        counts = [
+            ((hub - int(self._counter_offset[c]) + jump + half) % (2 * half)) - half
+            if c == enc
+            else 0
+            for c in ch
+        ]
+        return np.array(counts, dtype=np.int64)
 
     def set_encoder_counts(self, channels: Sequence[int], counts: Sequence[int]) -> None:
         """Load encoder registers with ``counts``."""
