@@ -1,11 +1,11 @@
-"""Inspect and repair recorded bags: ``flexlink bag info BAG`` and ``flexlink bag recover BAG``.
+"""Inspect and repair recorded bags (info: topics, counts, rates, missed ticks; recover).
 
 info     topics, types, counts, duration, rates and gaps (missed ticks of per-tick topics)
 recover  rebuild a readable bag from what a killed recorder left on disk (loses at most the last
          chunk, i.e. about chunk_duration_s of the recording)
 
 Examples:
-  flexlink bag info runs/20261214_170000_step/bag
+  flexlink bag info runs/20261214T170000Z_lockstep_step0.5_thesis_ga/bag
   flexlink bag info runs/<run>/bag --json
   flexlink bag recover runs/<run>/bag                 # writes runs/<run>/bag_recovered
   flexlink bag recover runs/<run>/bag --out fixed_bag
