@@ -96,6 +96,9 @@ def test_lifecycle_transitions_power_the_amplifier(tmp_path: Path) -> None:
         reset, run, rec = probe.episode(lambda j: 0.05, duration_s=0.2)
         assert reset.success and run.success, (reset.message, run.message)
         assert max(m.angle_rad for m in rec.encoder) > 0.0
+        # between episodes nothing drives the arm: the DAC is back at 0 V, the enable still on
+        wait_diag("sim.dac_v", "0.0")
+        assert _diag(probe)["sim.enable_line"] == "True"
         assert transition(Transition.TRANSITION_DEACTIVATE)
         assert state() == "inactive"
         wait_diag("sim.enable_line", "False")

@@ -455,10 +455,17 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         return response
 
     def run_episode(self, n_ticks: int) -> dict[str, Any]:
-        """Plant node episode loop; a fault ends it with ``success=false`` and the reason."""
+        """Plant node episode loop; a fault ends it with ``success=false`` and the reason.
+
+        The output is zeroed when the episode ends: a real board's DAC holds its last value, and
+        between episodes nothing else writes it.
+        """
         t0 = time.perf_counter()
         try:
-            return super().run_episode(n_ticks)
+            stats = super().run_episode(n_ticks)
+            if self.io is not None:
+                self.io.write_volts(0.0)
+            return stats
         except (BoardError, DriverError) as exc:
             self._latch_fault(f"tick {self.tick}: {exc}")
             self._fault_to_error_state()
