@@ -72,6 +72,7 @@ async def watch(port: int, ready: threading.Event, done: threading.Event) -> Fox
         client = FoxgloveClient(ws)
         topics = [f"{NS}/{t}" for t in WATCHED]
         await client.until(lambda: all(client.channel_of(t) for t in topics), timeout_s=60)
+        await client.pump(0.3)  # the SDK may refuse a subscribe sent the instant it advertises
         await client.send({
             "op": "subscribe",
             "subscriptions": [

@@ -62,6 +62,7 @@ async def _episode(port: int, plant: FakePlant) -> tuple[FoxgloveClient, dict[in
         assert ws.subprotocol in SUBPROTOCOLS
         client = FoxgloveClient(ws)
         await client.until(lambda: all(client.channel_of(t) for t in TOPICS))
+        await client.pump(0.3)  # the SDK may refuse a subscribe sent the instant it advertises
         # Lazy: no ROS subscription before a client subscribes (no cost for unwatched topics).
         assert plant.encoder.get_subscription_count() == 0
         subs: dict[int, str] = {}

@@ -429,6 +429,9 @@ def foxglove_layout(namespace: str = "/flexlink") -> dict[str, Any]:
     }
 
 
+#: Quiet time after the last advertisement before the watcher subscribes [s].
+_SETTLE_S = 0.2
+
 #: Subprotocols a client offers: the SDK's name first, then the original ws-protocol name.
 CLIENT_SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 
@@ -524,10 +527,19 @@ class FoxgloveWatcher:
                     raise
                 await asyncio.sleep(0.1)
         topics: dict[int, str] = {}  # subscription id (= channel id) -> topic
+        pending: list[dict[str, Any]] = []
+        last_advertise = 0.0
         async with ws:
             while not self._stop.is_set():
+                # Subscribe once advertisements pause for _SETTLE_S: the SDK server can refuse
+                # a subscription that arrives the instant a channel is advertised.
+                if pending and time.monotonic() - last_advertise >= _SETTLE_S:
+                    subs = [{"id": ch["id"], "channelId": ch["id"]} for ch in pending]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    pending = []
+                    self._subscribed.set()
                 try:
-                    frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
+                    frame = await asyncio.wait_for(ws.recv(), timeout=0.05)
                 except TimeoutError:
                     continue
                 if isinstance(frame, bytes):
@@ -541,13 +553,8 @@ class FoxgloveWatcher:
                 op = json.loads(frame)
                 if op.get("op") != "advertise":
                     continue
-                new = [
-                    ch for ch in op.get("channels", [])
-                    if ch["id"] not in topics and ch["topic"].startswith(self.topic_prefixes)
-                ]  # fmt: skip
-                if new:
-                    for ch in new:
+                for ch in op.get("channels", []):
+                    if ch["id"] not in topics and ch["topic"].startswith(self.topic_prefixes):
                         topics[ch["id"]] = ch["topic"]
-                    subs = [{"id": ch["id"], "channelId": ch["id"]} for ch in new]
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                    self._subscribed.set()
+                        pending.append(ch)
+                        last_advertise = time.monotonic()

@@ -126,14 +126,15 @@ def subscription_qos(reliable: Sequence[bool], transient_local: Sequence[bool]) 
     Returns
     -------
     QoSProfile
-        Keep last 10. Reliable + transient local only when every publisher is both (latched
-        topics, so a late-joining viewer still gets the last value); best effort otherwise,
-        which matches every publisher and never makes one retransmit to the bridge.
+        Keep last 100 (rides out a ~100 ms stall of the bridge at 1 kHz; bounded). Reliable +
+        transient local only when every publisher is both (latched topics, so a late-joining
+        viewer still gets the last value); best effort otherwise, which matches every
+        publisher and never makes one retransmit to the bridge.
     """
     latched = bool(reliable) and all(reliable) and all(transient_local)
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=10,
+        depth=100,
         reliability=ReliabilityPolicy.RELIABLE if latched else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
