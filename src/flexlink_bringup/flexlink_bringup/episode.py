@@ -158,9 +158,16 @@ class EpisodeClient(Node):
 
     # ------------------------------------------------------------------ waiting
     def wait_for_graph(
-        self, executor: Executor, timeout_s: float = 30.0, need_controller: bool = True
+        self,
+        executor: Executor,
+        timeout_s: float = 30.0,
+        need_controller: bool = True,
+        need_truth: bool = True,
     ) -> None:
         """Spin until the plant's services exist and every per-tick topic has both ends.
+
+        ``need_truth``: also wait for a ``ground_truth`` publisher (a simulated plant; a hardware
+        driver has none).
 
         Raises
         ------
@@ -186,7 +193,7 @@ class EpisodeClient(Node):
                 extra = 1 if topic == "motor_drive" and self.collect else 0
                 if self.count_subscribers(name) < subs + extra:
                     missing.append(f"a subscriber of {name}")
-            if self.count_publishers(self.topic["ground_truth"]) < 1:
+            if need_truth and self.count_publishers(self.topic["ground_truth"]) < 1:
                 missing.append(f"a publisher of {self.topic['ground_truth']}")
             if not missing:
                 return

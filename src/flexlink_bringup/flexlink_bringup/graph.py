@@ -197,7 +197,7 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
     if opts.model is not None:
         plant["model"] = opts.model
     body: dict[str, dict[str, Any]] = {
-        "plant": plant,
+        "plant" if opts.plant == "sim" else "driver": plant,
         "controller": {"use_sim_time": sim_time, "strict_tick_order": sim_time},
         "amplifier": {"use_sim_time": sim_time},
     }

@@ -236,7 +236,7 @@ def _episode(
                     f"a node exited during start-up (return codes {dead}); see its message above"
                 )
             try:
-                client.wait_for_graph(executor, timeout_s=1.0)
+                client.wait_for_graph(executor, timeout_s=1.0, need_truth=args.plant == "sim")
                 break
             except EpisodeError:
                 if time.monotonic() > deadline:
@@ -267,7 +267,8 @@ def _episode(
         executor.shutdown(timeout_sec=0.5)
         context.try_shutdown()
     stats = result.stats
-    print(f"episode: {'ok' if result.success else 'FAILED: ' + str(stats.get('reason'))}")
+    reason = stats.get("reason") or result.message
+    print(f"episode: {'ok' if result.success else 'FAILED: ' + str(reason)}")
     print(
         f"  ticks {result.ticks}, late ticks {result.late_ticks}, wall time "
         f"{result.wall_time_s:.3f} s ({stats.get('speed_x_realtime', math.nan):.2f}x real time)"
