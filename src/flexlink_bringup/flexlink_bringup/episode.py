@@ -342,6 +342,7 @@ class EpisodeClient(Node):
                 limit,
                 check,
             )
+            faults = list(self.faults)  # during the episode (a realtime watchdog trips after it)
             end = time.monotonic() + drain_s  # late ground_truth samples still in flight
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
@@ -374,7 +375,7 @@ class EpisodeClient(Node):
             tip_deflection_m=arr[:, 3],
             setpoint_rad=float(sp.hub_angle_rad) if sp is not None else math.nan,
             tip_target_m=float(sp.tip_position_m) if sp is not None else math.nan,
-            faults=list(self.faults),
+            faults=faults,
         )
 
 
