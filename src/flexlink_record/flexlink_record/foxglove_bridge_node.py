@@ -69,7 +69,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ),
     ParamSpec(
         "discovery_period_s", 0.5, "period of topic discovery and parameter refresh [s]",
-        low=0.05, high=60.0,
+        low=0.05, high=60.0, read_only=True,
     ),
     ParamSpec(
         "parameter_timeout_s", 1.0, "timeout of one parameter request to the nodes [s]",
