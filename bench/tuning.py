@@ -320,7 +320,11 @@ def graph_speed(backend: BatchBackend, episodes: int) -> dict[str, Any]:
     from flexlink_bringup.launcher import Launcher  # noqa: PLC0415
     from flexlink_tuning.graph import GraphBackend  # noqa: PLC0415
 
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # a private graph: its own domain (as tests/conftest.py does), never someone else's plant
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = os.environ.get(
+        "FLEXLINK_BENCH_DOMAIN_ID", str(1 + os.getpid() % 100)
+    )
     ep = backend.episode
     tmp = Path(tempfile.mkdtemp())
     opts = GraphOptions(

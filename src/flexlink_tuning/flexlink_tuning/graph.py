@@ -3,7 +3,7 @@
 For each candidate, one after the other (one graph runs one episode at a time):
 
 1. set ``kp``, ``kd``, ``kf`` through the controller's standard parameter service
-   (``<ns>/controller/set_parameters``, rcl_interfaces/srv/SetParameters);
+   (``<ns>/controller/set_parameters``, rcl_interfaces/srv/SetParameters), with ``theta_d``;
 2. ``<ns>/plant/reset_episode`` (setpoint and duration from the tuning settings; the plant
    publishes the latched ``setpoint`` the controller regulates to). In ``realtime`` mode (the
    real arm) the reset homes the arm, and the backend then waits ``settle_s`` and until the
@@ -22,6 +22,7 @@ This module imports rclpy (node layer); the optimizers and scoring do not.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -222,8 +223,13 @@ class GraphEvaluator:
         raise GraphError(f"graph not up after {limit:.0f} s: missing {', '.join(missing)}")
 
     def set_gains(self, gains: NDArray[np.float64]) -> None:
-        """Set ``kp, kd, kf`` on the controller; raise naming the refusal."""
+        """Set ``kp, kd, kf`` (and ``theta_d``) on the controller; raise naming a refusal.
+
+        ``theta_d`` is set too, to the episode's setpoint, so the controller regulates to it
+        from tick 0 even if the plant's latched ``setpoint`` message reaches it late.
+        """
         params = [Parameter(n, value=float(v)) for n, v in zip(GAIN_NAMES, gains, strict=True)]
+        params.append(Parameter("theta_d", value=float(self.episode.setpoint_rad)))
         resp = self._spin_until(
             self._params.set_parameters(params), "controller set_parameters", self.timeout_s
         )
@@ -290,6 +296,15 @@ class GraphEvaluator:
                 self._collect = False
             if not run.success:
                 raise GraphError(f"run_episode failed: {run.message}")
+            try:
+                ran = json.loads(run.message).get("mode", self.mode)
+            except (ValueError, AttributeError):
+                ran = self.mode
+            if ran != self.mode:
+                raise GraphError(
+                    f"the plant ran in {ran!r} mode, not {self.mode!r}: another graph on this "
+                    "ROS domain? (set ROS_DOMAIN_ID)"
+                )
             ticks = range(n)
             if all(j in self._enc and j in self._sg for j in ticks):
                 break
