@@ -116,3 +116,25 @@ def probe_reset():
     from flexlink_msgs.srv import ResetEpisode  # noqa: PLC0415
 
     return ResetEpisode.Request(initial_hub_angle_rad=0.0, setpoint_rad=0.0, duration_s=0.1)
+
+
+def test_sigterm_during_homing_stops_at_once(tmp_path: Path) -> None:
+    import signal  # noqa: PLC0415
+    import time  # noqa: PLC0415
+
+    driver = PlantProcess(
+        "flexlink_hardware", "driver", {"mode": "realtime", "homing": "limit_switch"}, "driver"
+    )
+    driver.start(tmp_path)
+    assert driver.proc is not None
+    deadline = time.monotonic() + 60
+    while "board sim connected" not in driver.log():
+        assert time.monotonic() < deadline and driver.proc.poll() is None, driver.log()
+        time.sleep(0.05)
+    time.sleep(0.5)  # homing is under way (it takes seconds at 0.5 rad/s)
+    driver.proc.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    code = driver.proc.wait(timeout=10)
+    assert code == 0, driver.log()
+    assert time.monotonic() - t0 < 3.0
+    assert "activation stopped" in driver.log()

@@ -27,6 +27,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_sim.node_support import (
+    NodeRuntime,
     ParamSpec,
     declare_parameters,
     diagnostic_status,
@@ -181,11 +182,25 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                 ResetEpisode, f"{prefix}/reset_episode", self._on_reset
             )
             self.service_node.create_service(RunEpisode, f"{prefix}/run_episode", self._on_run)
+
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Plant node hook (run_nodes, before spinning): also autostart, Ctrl-C aware.
+
+        With ``autostart`` the node configures and activates here, not in ``__init__``, so that
+        SIGINT/SIGTERM during the strain calibration or homing ends them at once (the moves
+        poll the runtime's stop flag).
+        """
+        super().bind_runtime(runtime)
         if self.dv["autostart"]:
             self.trigger_configure()
             if self.io is None:
+                if runtime.stop.is_set():
+                    return
                 raise ValueError(f"driver: cannot configure the board: {self.fault}")
             self.trigger_activate()
+
+    def _stopping(self) -> bool:
+        return self.runtime is not None and self.runtime.stop.is_set()
 
     # ------------------------------------------------------------------ set-up
     def _build_physics(self) -> None:
@@ -251,6 +266,8 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
 
     def _wait_period(self, deadline: list[float]) -> None:
         """Pace a blocking loop at the control period (no wait on the sim board in lockstep)."""
+        if self._stopping():
+            raise DriverError("stopped (SIGINT/SIGTERM)")
         if self.mode == "lockstep":
             return
         deadline[0] += self.dt_s
@@ -289,6 +306,10 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             self.io.enable()
             self._home()
         except (BoardError, DriverError) as exc:
+            if self._stopping():  # Ctrl-C/SIGTERM during homing: not a fault
+                self.io.safe_stop()
+                self.get_logger().info("activation stopped (SIGINT/SIGTERM); amplifier disabled")
+                return TransitionCallbackReturn.FAILURE
             self._latch_fault(f"activation failed: {exc}")
             return TransitionCallbackReturn.ERROR
         return super().on_activate(state)
@@ -357,6 +378,8 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         deadline = [time.perf_counter()]
         loaded = False
         while not move.done:
+            if self._stopping():
+                raise DriverError("move stopped (SIGINT/SIGTERM)")
             r = io.read()
             if isinstance(move, HubMove) and (r.limit_low or r.limit_high):
                 raise DriverError(f"limit switch tripped during a move at {r.angle_rad:.4f} rad")
