@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import rclpy
 from ament_index_python.packages import get_package_prefix
+from flexlink_record.metadata import default_qos
 from flexlink_record.writer import BagWriter
 from rclpy.context import Context
 from rclpy.serialization import serialize_message
@@ -56,7 +57,11 @@ def write_episode_bag(
     with BagWriter(path) as bag:
         enc = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
         sg = bag.add_topic("/flexlink/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
-        sp = bag.add_topic("/flexlink/setpoint", "flexlink_msgs/msg/Setpoint")
+        sp = bag.add_topic(  # offered as the plant offers it: latched (LATCHED_QOS)
+            "/flexlink/setpoint",
+            "flexlink_msgs/msg/Setpoint",
+            offered_qos_profiles=[default_qos(durability="transient_local", depth=1)],
+        )
         bag.add_run_metadata({"method": path.name, "preset": {"link": {"length_m": 0.22}}})
         if setpoint:
             target = ep.link_length_m * ep.theta_d_rad
