@@ -95,11 +95,20 @@ def test_killing_the_controller_drops_the_drive_to_zero_within_the_watchdog_time
         t_fault, first_fault = min(faults, key=lambda item: item[0])
         assert "watchdog" in first_fault.fault_reason
         assert first_fault.current_a == 0.0 and first_fault.voltage_v == 0.0
-        # Zero drive within the 10 ms timeout (+ one 2 ms check period, + scheduling slack of
-        # a loaded 2-core machine for the two message hops).
-        gap = t_fault - t_last_good
-        assert gap < 0.010 + 0.002 + 0.020, f"fault drive {gap * 1e3:.1f} ms after the last good"
-        assert gap > 0.009, f"watchdog tripped after only {gap * 1e3:.1f} ms"
+
+        # Zero drive within the 10 ms timeout, measured on the amplifier's side: the fault drive
+        # is stamped with the trip time, a good drive with its tick's sample time (both wall
+        # clock in realtime); allowed: one 2 ms check period, the command's transit and the
+        # scheduling slack of a loaded 2-core machine.
+        def ns(m: MotorDrive) -> int:
+            return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+
+        last_good = max(good, key=lambda item: item[1].tick)[1]
+        gap = (ns(first_fault) - ns(last_good)) * 1e-9
+        assert 0.010 <= gap < 0.010 + 0.002 + 0.025, (
+            f"fault drive {gap * 1e3:.1f} ms after the last good command's tick"
+        )
+        assert t_fault >= t_last_good
         # The plant applies it: the armature current decays to zero and stays there.
         assert all(m.current_a == 0.0 for t, m in drives.items if t >= t_fault)
         assert any("watchdog" in f for f in result.faults)

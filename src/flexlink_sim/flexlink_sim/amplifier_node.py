@@ -262,7 +262,9 @@ class AmplifierNode(Node):
                 f"tick {self.last_tick}; re-enable to recover"
             )
             self.get_logger().error(self.fault)
-            self._publish(self.last_tick, self.last_stamp, 0.0, 0.0, False, self.fault)
+            # Stamped with the time of the trip (node clock), not the last command's stamp.
+            now = self.get_clock().now().to_msg()
+            self._publish(self.last_tick, now, 0.0, 0.0, False, self.fault)
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self.counters["enables"] += 1
