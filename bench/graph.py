@@ -92,7 +92,12 @@ def _free_port() -> int:
 
 
 def graph_run(
-    mode: str, composed: bool, duration_s: float, setpoint: float, tmp: Path, *,
+    mode: str,
+    composed: bool,
+    duration_s: float,
+    setpoint: float,
+    tmp: Path,
+    *,
     bridge: bool = False,
 ) -> dict[str, Any]:
     """Start the graph, run one episode, return the plant's statistics and CPU per process.
