@@ -380,7 +380,8 @@ class GraphBackend:
         self.context = Context()
         kw: dict[str, Any] = {} if domain_id is None else {"domain_id": domain_id}
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO, **kw)
-        self.node = rclpy.create_node("tuner_client", namespace=namespace, context=self.context)
+        name = "tuner_client" if domain_id is None else f"tuner_client_{domain_id}"
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.evaluator = GraphEvaluator(
