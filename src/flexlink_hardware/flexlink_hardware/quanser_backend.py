@@ -106,10 +106,20 @@ class QuanserBackend:
         self._safe_outputs()
 
     def _safe_outputs(self) -> None:
+        """Zero the analog outputs, lower the digital ones (both tried; first error raised)."""
+        errors: list[BoardError] = []
         if len(self._aout):
-            self.write_analog_v(self._aout.tolist(), [0.0] * len(self._aout))
+            try:
+                self.write_analog_v(self._aout.tolist(), [0.0] * len(self._aout))
+            except BoardError as exc:
+                errors.append(exc)
         if len(self._dout):
-            self.write_digital(self._dout.tolist(), [False] * len(self._dout))
+            try:
+                self.write_digital(self._dout.tolist(), [False] * len(self._dout))
+            except BoardError as exc:
+                errors.append(exc)
+        if errors:
+            raise errors[0]
 
     def close(self) -> None:
         """Zero the outputs (best effort) and close the board; safe to call twice."""
