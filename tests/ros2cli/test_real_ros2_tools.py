@@ -1,0 +1,96 @@
+"""The workspace as a ROS user sees it: the real ``ros2`` command line and ``ros2 launch``.
+
+ros2cli and launch are not on PyPI. When a separate venv with them exists (built by the
+project's checking tool into ``$HOME/.cache/flexlink-ros2cli``, or ``FLEXLINK_ROS2CLI_ROOT``),
+this test builds the workspace into its own build/install base with that venv's colcon and
+drives it with ``ros2 pkg``, ``ros2 interface``, ``ros2 launch``, ``ros2 topic`` and
+``ros2 param``, exactly as on a full ROS install. Without that venv it is skipped: a user's
+clone does not need it.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+VERIFY_ROOT = Path(
+    os.environ.get("FLEXLINK_ROS2CLI_ROOT", Path.home() / ".cache" / "flexlink-ros2cli")
+)
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not (VERIFY_ROOT / "env.sh").exists(),
+        reason=f"no ros2cli venv at {VERIFY_ROOT} (optional; see docs/graph.md)",
+    ),
+]
+
+SCRIPT = r"""
+set -eo pipefail
+source "$VERIFY_ROOT/env.sh"
+# What rosdep would install on a full ROS install (package.xml exec_depends python3-scipy, ...).
+python -c "import scipy, yaml, psutil" 2>/dev/null || \
+  pip install -q --disable-pip-version-check scipy pyyaml psutil 2>&1 \
+  | grep -v '^WARNING: Location' || true
+cd "$REPO"
+colcon_build --base-paths src --build-base "$WORK/build" --install-base "$WORK/install" \
+  --event-handlers console_direct- > "$WORK/colcon.log" 2>&1 \
+  || { tail -30 "$WORK/colcon.log"; exit 1; }
+source "$WORK/install/setup.bash"
+echo "== executables"; ros2 pkg executables flexlink_sim; ros2 pkg executables flexlink_control
+echo "== interface"; ros2 interface show flexlink_msgs/msg/EncoderReading
+cd "$WORK"
+setsid ros2 launch flexlink_bringup sim.launch.py record:=false > "$WORK/launch.log" 2>&1 &
+LAUNCH=$!
+trap 'kill -INT -- -$LAUNCH 2>/dev/null || true' EXIT
+for _ in $(seq 60); do
+  ros2 topic list 2>/dev/null | grep -q '^/flexlink/encoder$' && break; sleep 0.5
+done
+echo "== topics"; ros2 topic list
+echo "== episode"
+timeout 60 ros2 service call /flexlink/plant/reset_episode flexlink_msgs/srv/ResetEpisode \
+  "{initial_hub_angle_rad: 0.0, setpoint_rad: 0.5, duration_s: 3.0}"
+timeout 60 ros2 service call /flexlink/plant/run_episode flexlink_msgs/srv/RunEpisode \
+  "{duration_s: 3.0}" > "$WORK/run_episode.log" 2>&1 &
+echo "== echo"; timeout 20 ros2 topic echo --once /flexlink/encoder flexlink_msgs/msg/EncoderReading
+wait $!; cat "$WORK/run_episode.log"
+for _ in $(seq 20); do timeout 20 ros2 param get /flexlink/controller kp && break; sleep 0.5; done
+echo "== param set out of range"; timeout 20 ros2 param set /flexlink/controller kp 1000.0 || true
+echo "== param set in range"; timeout 20 ros2 param set /flexlink/controller kp 12.5
+timeout 20 ros2 param get /flexlink/controller kp
+kill -INT -- -$LAUNCH
+for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
+kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
+trap - EXIT
+echo "== done"
+"""
+
+
+def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
+    env = {
+        "HOME": str(Path.home()),
+        "PATH": "/usr/local/bin:/usr/bin:/bin",
+        "VERIFY_ROOT": str(VERIFY_ROOT),
+        "REPO": str(ROOT),
+        "WORK": str(tmp_path),
+        "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+    result = subprocess.run(
+        ["bash", "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600, check=False
+    )
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out[-4000:]
+    assert "flexlink_sim plant" in out and "flexlink_sim amplifier" in out
+    assert "flexlink_control controller" in out
+    assert "float64 angle_rad" in out
+    assert "/flexlink/encoder" in out and "/flexlink/motor_drive" in out
+    assert "counts_per_rev: 4096" in out
+    assert "success=True" in out and "ticks=3000" in out
+    assert "Double value is: 17.9569" in out
+    assert "Setting parameter failed" in out
+    assert "Set parameter successful" in out and "Double value is: 12.5" in out
