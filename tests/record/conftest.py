@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -19,6 +20,10 @@ from rclpy.context import Context
 from rclpy.serialization import serialize_message
 
 from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
+
+#: Namespace of this test run's graph topics: other developers' graphs on this machine may share
+#: the ROS domain id (tests/conftest.py draws it from the pid), and they publish /flexlink/*.
+NS = f"/flexlink_rec{os.getpid()}"
 
 
 def executable(package: str, name: str) -> str:
@@ -51,14 +56,19 @@ def make_episode(n: int = 2000, dt: float = 1e-3, wn: float = 6.0, zeta: float =
 
 
 def write_episode_bag(
-    path: Path, ep: Episode, *, t0_ns: int = 1_700_000_000_000_000_000, setpoint: bool = True
+    path: Path,
+    ep: Episode,
+    *,
+    t0_ns: int = 1_700_000_000_000_000_000,
+    setpoint: bool = True,
+    prefix: str = "/flexlink",
 ) -> None:
     """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`."""
     with BagWriter(path) as bag:
-        enc = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
-        sg = bag.add_topic("/flexlink/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
+        enc = bag.add_topic(f"{prefix}/encoder", "flexlink_msgs/msg/EncoderReading")
+        sg = bag.add_topic(f"{prefix}/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
         sp = bag.add_topic(  # offered as the plant offers it: latched (LATCHED_QOS)
-            "/flexlink/setpoint",
+            f"{prefix}/setpoint",
             "flexlink_msgs/msg/Setpoint",
             offered_qos_profiles=[default_qos(durability="transient_local", depth=1)],
         )

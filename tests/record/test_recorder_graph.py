@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import spin_until
+from conftest import NS, spin_until
 from flexlink_record.info import read_tick
 from flexlink_record.reader import BagReader
 from flexlink_record.recover import recover_bag
@@ -49,9 +49,10 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
         "flexlink_record", "recorder",
         "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "scenario:=graph test",
         "-p", f"run_metadata_file:={meta}", "-p", "discovery_period_s:=0.1",
-        "-p", "exclude:=['/flexlink/ignored']",
+        "-p", f"exclude:=['{NS}/ignored']", "-p", f"include:=['{NS}/*']",
+        "-p", f"parameter_namespace:={NS}",
     )  # fmt: skip
-    node = Node("plant_stub", namespace="/flexlink", context=rclpy_context)  # type: ignore[arg-type]
+    node = Node("plant_stub", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
     node.declare_parameter("kp", 17.9569)
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
@@ -60,7 +61,7 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     cmd = node.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
     sp = node.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
     ignored = node.create_publisher(String, "ignored", 10)
-    other = node.create_publisher(String, "/not_flexlink", 10)
+    other = node.create_publisher(String, f"{NS}_other", 10)
     sp.publish(Setpoint(hub_angle_rad=0.5, tip_position_m=0.11))
     pubs = (enc, sg, cmd, sp)
     assert spin_until(node, executor, lambda: all(p.get_subscription_count() for p in pubs), 20.0)
@@ -87,25 +88,25 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     bag = tmp_path / "bag"
     with RosbagsReader(bag) as rosbag:  # rosbags reads metadata.yaml + MCAP
         counts = {c.topic: c.msgcount for c in rosbag.connections}
-    assert counts["/flexlink/encoder"] == n
-    assert counts["/flexlink/strain_gauge"] == n
-    assert counts["/flexlink/motor_voltage"] == n
-    assert counts["/flexlink/setpoint"] == 1
-    assert counts["/flexlink/late"] == 7
-    assert "/flexlink/ignored" not in counts and "/not_flexlink" not in counts
+    assert counts[f"{NS}/encoder"] == n
+    assert counts[f"{NS}/strain_gauge"] == n
+    assert counts[f"{NS}/motor_voltage"] == n
+    assert counts[f"{NS}/setpoint"] == 1
+    assert counts[f"{NS}/late"] == 7
+    assert f"{NS}/ignored" not in counts and f"{NS}_other" not in counts
     with (bag / "bag_0.mcap").open("rb") as stream:  # mcap + mcap_ros2 decode it
         mreader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        ticks = [m.tick for _, _, _, m in mreader.iter_decoded_messages(["/flexlink/encoder"])]
+        ticks = [m.tick for _, _, _, m in mreader.iter_decoded_messages([f"{NS}/encoder"])]
         assert sorted(ticks) == list(range(n))
     with BagReader(bag) as reader:
         run = reader.run_metadata()
         params = reader.metadata_records()["flexlink_parameters"]
-        qos = reader.topics["/flexlink/encoder"].offered_qos_profiles[0]
+        qos = reader.topics[f"{NS}/encoder"].offered_qos_profiles[0]
     assert run["gains"] == {"kp": 17.9569, "kd": 3.9904, "kf": 1.2505}
     assert run["model"] == "amm" and run["scenario"] == "graph test"
     assert run["recorder"]["chunk_duration_s"] == 0.5
     assert "flexlink_record" in run["software"]
-    assert '"kp": 17.9569' in params["/flexlink/plant_stub"]
+    assert '"kp": 17.9569' in params[f"{NS}/plant_stub"]
     assert qos["reliability"] == "best_effort"
     assert (bag / "metadata.yaml").exists()
 
@@ -118,8 +119,9 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
         "flexlink_record", "recorder",
         "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
         "-p", f"chunk_duration_s:={chunk_s}", "-p", "parameter_namespace:=''",
+        "-p", f"include:=['{NS}/*']",
     )  # fmt: skip
-    node = Node("killer", namespace="/flexlink", context=rclpy_context)  # type: ignore[arg-type]
+    node = Node("killer", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
     enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
@@ -132,7 +134,7 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     assert not (tmp_path / "bag" / "metadata.yaml").exists()
     result = recover_bag(tmp_path / "bag")
     with BagReader(result.output) as reader:
-        ticks = [read_tick(m.data)[0] for m in reader.messages(["/flexlink/encoder"])]
+        ticks = [read_tick(m.data)[0] for m in reader.messages([f"{NS}/encoder"])]
     assert ticks == list(range(len(ticks))), "a contiguous prefix, in order"
     # Bound: a chunk is closed once its oldest message is chunk_duration_s old (checked every
     # 64 messages and by a 0.1 s timer); a SIGKILL keeps what was written (page cache).

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import executable, make_episode, spin_until, write_episode_bag
+from conftest import NS, executable, make_episode, spin_until, write_episode_bag
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
@@ -22,8 +22,8 @@ def test_controller_answers_a_replayed_episode(
     tmp_path: Path, rclpy_context: object, start_node: Any
 ) -> None:
     episode = make_episode(n=1000)
-    write_episode_bag(tmp_path / "bag", episode)
-    controller = start_node("flexlink_control", "controller", "-r", "__ns:=/flexlink")
+    write_episode_bag(tmp_path / "bag", episode, prefix=NS)
+    controller = start_node("flexlink_control", "controller", "-r", f"__ns:={NS}")
     node = Node("watch", context=rclpy_context)  # type: ignore[arg-type]
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
@@ -33,10 +33,10 @@ def test_controller_answers_a_replayed_episode(
         answers.setdefault(int(msg.tick), float(msg.voltage_v))
 
     deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
-    sub = node.create_subscription(MotorCommand, "/flexlink/motor_voltage", on_command, deep)
+    sub = node.create_subscription(MotorCommand, f"{NS}/motor_voltage", on_command, deep)
     # The controller is up and its commands reach this test before the replay starts.
     assert spin_until(node, executor, lambda: sub.get_publisher_count() > 0, 30.0)
-    params = AsyncParameterClient(node, "/flexlink/controller")
+    params = AsyncParameterClient(node, f"{NS}/controller")
     replay = subprocess.Popen(
         [executable("flexlink_record", "replay"), "--ros-args", "-p", f"bag:={tmp_path / 'bag'}",
          "-p", "wait_for_subscribers_s:=30.0", "-p", "delay_s:=1.0"],

@@ -9,6 +9,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import executable
 from flexlink_bringup.graph import config_path, params_for
@@ -87,6 +88,11 @@ def test_flexlink_up_bag_report_equals_the_offline_record(tmp_path: Path) -> Non
     rec = _offline(files)
     report = report_bag(bag)
     assert report.series.tick.size == ticks
+    # Precondition on the graph (tests/nodes checks it too): in lockstep the run is the offline run.
+    diff = np.abs(report.series.hub_angle_rad - rec.encoder_angle_rad[:, 0])
+    assert diff.max() <= 1e-12, (
+        f"the graph's encoder differs from the offline run from tick {np.argmax(diff > 1e-12)} on"
+    )
     target = rec.length_m * SETPOINT_RAD
     assert report.series.link_length_m == pytest.approx(rec.length_m, rel=1e-12)
     measured = rec.measured_tip_position_m[:, 0]
