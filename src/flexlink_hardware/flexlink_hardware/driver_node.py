@@ -222,7 +222,11 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         self.settings = DriverSettings.from_params(
             self.params, self.dt_s, max_hub_rate_rad_s=float(self.dv["max_hub_rate_rad_s"])
         )
-        self.move_settings = MoveSettings(
+
+    @property
+    def move_settings(self) -> MoveSettings:
+        """Gains and thresholds of the homing/reset moves, from the current parameter values."""
+        return MoveSettings(
             kp_v_rad=float(self.dv["move_kp_v_rad"]),
             kd_v_s_rad=float(self.dv["move_kd_v_s_rad"]),
             speed_rad_s=float(self.dv["move_speed_rad_s"]),
