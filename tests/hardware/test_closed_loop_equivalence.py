@@ -96,7 +96,8 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
     enc = {m.tick: m.angle_rad for m in rec.encoder}
     sg = {m.tick: m.tip_deflection_m for m in rec.strain}
     ticks = np.array(sorted(set(enc) & set(sg)))
-    assert len(ticks) == 2000
+    # the probe is a best-effort listener (the controller gets every tick, resent if lost)
+    assert len(ticks) >= 1900 and ticks[0] == 0
     theta = np.array([enc[t] for t in ticks])
     y = np.array([sg[t] for t in ticks])
     return {
@@ -147,5 +148,7 @@ def test_step_metrics_agree_within_2_percent(runs, signal: str, target: float) -
 
 def test_trajectories_agree_sample_by_sample(runs) -> None:
     a, b = runs["sim"], runs["driver"]
-    # the hub angle within a few encoder counts at every tick
-    assert np.max(np.abs(a["theta"] - b["theta"])) < 0.02 * SETPOINT
+    common, ia, ib = np.intersect1d(a["tick"], b["tick"], return_indices=True)
+    assert len(common) >= 1800
+    # the hub angle within 2 % of the step at every tick both runs have
+    assert np.max(np.abs(a["theta"][ia] - b["theta"][ib])) < 0.02 * SETPOINT
