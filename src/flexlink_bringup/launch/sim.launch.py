@@ -8,11 +8,12 @@ Arguments: ``mode`` (realtime|lockstep), ``model`` (amm|fem), ``preset`` (link1|
 ``gains`` (ROS parameter file, default the thesis' GA gains), ``record`` (true|false),
 ``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver), ``view`` (true|false).
 The graph waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episode``), like
-``flexlink up --forever``.
+``flexlink up --forever``. When the plant, amplifier or controller exits, the whole launch shuts
+down (no half graph left running).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
@@ -86,6 +87,7 @@ def generate_launch_description() -> LaunchDescription:
             package="flexlink_sim",
             executable="plant",
             name="plant",
+            on_exit=Shutdown(reason="the plant exited"),
             namespace=NAMESPACE,
             parameters=[graph_yaml, plant_overrides],
             output="screen",
@@ -95,6 +97,7 @@ def generate_launch_description() -> LaunchDescription:
             package="flexlink_hardware",
             executable="driver",
             name="driver",
+            on_exit=Shutdown(reason="the driver exited"),
             namespace=NAMESPACE,
             parameters=[graph_yaml, {"mode": mode}],
             output="screen",
@@ -104,6 +107,7 @@ def generate_launch_description() -> LaunchDescription:
             package="flexlink_sim",
             executable="amplifier",
             name="amplifier",
+            on_exit=Shutdown(reason="the amplifier exited"),
             namespace=NAMESPACE,
             parameters=[graph_yaml, sim_time],
             output="screen",
@@ -112,6 +116,7 @@ def generate_launch_description() -> LaunchDescription:
             package="flexlink_control",
             executable="controller",
             name="controller",
+            on_exit=Shutdown(reason="the controller exited"),
             namespace=NAMESPACE,
             output="screen",
             parameters=[graph_yaml, gains, sim_time, {"strict_tick_order": lockstep}],
