@@ -145,7 +145,7 @@ class GraphEvaluator:
         mode: str = "lockstep",
         timeout_s: float = 30.0,
         settle_s: float = 1.0,
-        retries: int = 2,
+        retries: int = 4,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise GraphError(f"mode must be lockstep or realtime, got {mode!r}")
