@@ -101,10 +101,11 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
     theta = np.array([enc[t] for t in ticks])
     y = np.array([sg[t] for t in ticks])
     return {
+        "tick": ticks,
         "t": ticks * 1e-3,
         "theta": theta,
         "tip": L_M * theta + y,
-        "resends": np.array(stats["resends"]),
+        "resends": np.array(stats["resends"]),  # kept for the report when a test fails
     }
 
 
