@@ -26,6 +26,7 @@ import pstats
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -145,6 +146,9 @@ def comparison(
 ) -> dict[str, Any]:
     runners = {
         "thesis_ga": lambda tr, s: run_ours("ga", tr, s, settings),
+        "thesis_ga_no_stall_stop": lambda tr, s: run_ours(
+            "ga", tr, s, replace(settings, ga=replace(settings.ga, tolerance=0.0))
+        ),
         "thesis_bfo": lambda tr, s: run_ours("bfo", tr, s, settings),
         "pygad_ga": run_pygad,
         "scipy_de": run_de,
