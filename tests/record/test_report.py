@@ -89,3 +89,13 @@ def test_cli_report_bag_info_and_recover(
     assert "recovered 4001 messages" in capsys.readouterr().out
     assert cli_main(["bag", "info", str(tmp_path / "nope")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_report_refuses_an_episode_recorded_from_its_middle(tmp_path: Path) -> None:
+    ep = make_episode(n=500)
+    late = Episode(ep.tick[100:], ep.time_s[100:], ep.hub_angle_rad[100:],
+                   ep.tip_deflection_m[100:], ep.theta_d_rad, ep.link_length_m)  # fmt: skip
+    write_episode_bag(tmp_path / "late", late)
+    with pytest.raises(ReportError, match="starts at tick 100"):
+        report_bag(tmp_path / "late")
+    assert report_bag(tmp_path / "late", allow_partial=True).series.first_tick == 100

@@ -78,6 +78,8 @@ class EpisodeSeries:
         Episodes found in the bag.
     dropped_ticks : int
         Ticks of the episode present in only one of the two sensor streams.
+    first_tick : int
+        First tick of the episode in the bag (0 unless the recording joined late).
     """
 
     label: str
@@ -91,6 +93,7 @@ class EpisodeSeries:
     episode: int
     episodes: int
     dropped_ticks: int
+    first_tick: int = 0
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,7 @@ class BagReport:
             "episodes": s.episodes,
             "samples": int(s.tick.size),
             "dropped_ticks": s.dropped_ticks,
+            "first_tick": s.first_tick,
             "duration_s": float(s.time_s[-1]) if s.time_s.size else 0.0,
             "theta_d_rad": s.theta_d_rad,
             "link_length_m": s.link_length_m,
@@ -182,6 +186,7 @@ def load_episode(
     encoder_topic: str | None = None,
     strain_topic: str | None = None,
     setpoint_topic: str | None = None,
+    allow_partial: bool = False,
 ) -> EpisodeSeries:
     """Read one episode's measured hub angle, tip deflection and tip position from a bag.
 
@@ -197,6 +202,9 @@ def load_episode(
         Legend text.
     encoder_topic, strain_topic, setpoint_topic : str, optional
         Topic names; by default the bag's (only, or ``/flexlink/...``) topic of each type.
+    allow_partial : bool, optional
+        Accept an episode whose first recorded tick is not 0 (the recording joined late): its
+        time axis then starts at that tick, so the step metrics are not the episode's.
 
     Raises
     ------
@@ -256,6 +264,12 @@ def load_episode(
     common, ie, is_ = np.intersect1d(e_t, s_t, assume_unique=False, return_indices=True)
     if common.size < 2:
         raise ReportError(f"bag {path}: episode {index} has fewer than 2 joined samples")
+    if common[0] != 0 and not allow_partial:
+        msg = (
+            f"bag {path}: episode {index} starts at tick {int(common[0])}, not 0: the recording "
+            "missed its beginning, so its step metrics would be wrong (allow_partial to plot it)"
+        )
+        raise ReportError(msg)
     e_rows = [enc[e_sl.start + i] for i in ie]
     stamps = np.array([r[1] for r in e_rows], dtype=np.int64)
     theta = np.array([r[2] for r in e_rows], dtype=np.float64)
@@ -299,6 +313,7 @@ def load_episode(
         episode=index,
         episodes=len(e_slices),
         dropped_ticks=dropped,
+        first_tick=int(common[0]),
     )
 
 

@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="which episode of each bag (default: the last)")  # fmt: skip
     parser.add_argument("--link-length", type=float, default=None, metavar="M",
                         help="override L [m] (default: setpoint / run metadata)")  # fmt: skip
+    parser.add_argument("--allow-partial", action="store_true",
+                        help="accept an episode recorded from after tick 0")  # fmt: skip
     parser.add_argument("--theta-d", type=float, default=None, metavar="RAD",
                         help="override theta_d [rad] (default: the recorded setpoint)")  # fmt: skip
 
@@ -41,6 +43,7 @@ def main(args: argparse.Namespace) -> int:
         episode=args.episode,
         link_length_m=args.link_length,
         theta_d_rad=args.theta_d,
+        allow_partial=args.allow_partial,
     )
     if args.json:
         print(json.dumps(data, indent=2))
