@@ -62,7 +62,7 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec("exclude", list(DEFAULT_EXCLUDE), "Topic patterns never recorded (fnmatch)",
               read_only=True),
-    ParamSpec("discovery_period_s", 0.5, "How often new topics and nodes are looked for [s]",
+    ParamSpec("discovery_period_s", 0.2, "How often new topics and nodes are looked for [s]",
               0.05, 60.0, read_only=True),
     ParamSpec("chunk_size_bytes", 1 << 20, "Close an MCAP chunk at this uncompressed size [bytes]",
               1024, 1 << 30, read_only=True),
