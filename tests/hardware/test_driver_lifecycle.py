@@ -28,6 +28,7 @@ DRIVER = Path(get_package_prefix("flexlink_hardware")) / "lib" / "flexlink_hardw
         ({"board": "quanser", "mode": "lockstep"}, "lockstep needs board=sim"),
         ({"sim_fault": "smoke"}, "smoke"),
         ({"move_speed_rad_s": 0.0}, "move_speed_rad_s"),
+        ({"sample_rate_hz": 1.0}, "sample_rate_hz"),  # a plant node parameter
     ],
 )
 def test_bad_start_up_exits_2_naming_the_problem(params: dict, expected: str) -> None:

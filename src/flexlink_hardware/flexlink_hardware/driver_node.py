@@ -35,7 +35,7 @@ from flexlink_sim.node_support import (
     validate_parameters,
 )
 from flexlink_sim.plant_node import PlantNode, _stamp
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -173,7 +173,10 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         self.fault = ""
         self.reading: Reading | None = None
         self._fault_armed = False
-        PlantNode.__init__(self, name, **kwargs)
+        try:
+            PlantNode.__init__(self, name, **kwargs)
+        except ParameterException as exc:  # out of range / wrong type: message and exit code 2
+            raise ValueError(f"driver: {exc}") from exc
         LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
         self.destroy_publisher(self.pub_truth)  # a real arm has no ground truth
         prefix = str(self.dv["plant_service_prefix"]).rstrip("/")
@@ -206,10 +209,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
     def _build_physics(self) -> None:
         """Plant node hook: the preset and model as the plant has them, plus the board."""
         super()._build_physics()
-        try:
-            self.dv = declare_parameters(self, DRIVER_PARAMS)
-        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-            raise ValueError(f"driver: {exc}") from exc  # run_nodes: message, exit code 2
+        self.dv = declare_parameters(self, DRIVER_PARAMS)  # ParameterException: see __init__
         self._fault_armed = self.dv["sim_fault"] != "none"
         self.add_on_set_parameters_callback(self._on_set_driver_parameters)
         if self.values["drive"] != "current":
