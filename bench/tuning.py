@@ -369,13 +369,15 @@ def main() -> int:
     ap.add_argument("--dlsim-episodes", type=int, default=500)
     ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")
     ap.add_argument("--skip-comparison", action="store_true")
+    ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--methods", default=None, help="comma-separated subset of the comparison")
     args = ap.parse_args()
     settings = load_tuning_settings()
     backend = BatchBackend(settings.episode, settings.fitness)
     result: dict[str, Any] = {"bench": "tuning", "cpu_count": os.cpu_count()}
     result["thesis_gains"] = thesis_gains(backend)
-    result["speed"] = speed(backend, args.dlsim_episodes)
+    if not args.skip_speed:
+        result["speed"] = speed(backend, args.dlsim_episodes)
     print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:
