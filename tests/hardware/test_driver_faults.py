@@ -122,3 +122,36 @@ def test_board_fault_disables_reports_and_keeps_the_recording(fault: str, tmp_pa
             if d.name == "/flexlink/driver" and d.level in (2, b"\x02")
         ]
         assert errors and "FAULT" in errors[0].message
+
+
+def test_limit_switch_is_a_fault_that_disables(tmp_path: Path) -> None:
+    """Driving into the high limit switch: the driver stops the episode and drops the enable."""
+    driver = PlantProcess(
+        "flexlink_hardware",
+        "driver",
+        {"mode": "lockstep", "board": "sim", "homing": "none", "diagnostics_period_s": 0.1},
+        "driver",
+    )
+    driver.start(tmp_path)
+    probe = Probe("driver", "lockstep")
+    try:
+        probe.wait_ready(90.0)
+        reset, run, rec = probe.episode(lambda j: 0.5, duration_s=3.0)
+        assert reset.success, reset.message
+        assert not run.success and "high limit switch" in run.message, run.message
+        # the last published reading is short of the switch (1.57 rad), none at or beyond it
+        last = max(rec.encoder, key=lambda m: m.tick)
+        assert 1.3 < last.angle_rad < 1.57
+
+        def disabled() -> bool:
+            for msg in reversed(probe.node.rec.diagnostics):
+                st, values = _status(msg, "/flexlink/driver")
+                if st is not None:
+                    return st.level == b"\x02" and values.get("sim.enable_line") == "False"
+            return False
+
+        probe.wait_for(disabled, 5.0, "ERROR with the enable line low")
+    finally:
+        probe.close()
+        code = driver.stop()
+    assert code == 0, driver.log()
