@@ -45,13 +45,23 @@ from flexlink_msgs.msg import (
     StrainGaugeReading,
 )
 
+# Other developers' graphs on this machine may run in the same ROS domain and publish /flexlink/*
+# and /clock: the bench uses its own domain (101..200, outside tests/conftest.py's 1..100) and
+# its own namespace.
+# (children, e.g. the null subscriber, inherit both through the environment).
+os.environ.setdefault("FLEXLINK_BENCH_DOMAIN_ID", str(101 + os.getpid() % 100))
+os.environ.setdefault("FLEXLINK_BENCH_NS", f"/flexlink_bench{os.getpid()}")
+os.environ["ROS_DOMAIN_ID"] = os.environ["FLEXLINK_BENCH_DOMAIN_ID"]
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+NS = os.environ["FLEXLINK_BENCH_NS"]
+
 TOPICS: dict[str, tuple[Any, Any]] = {
-    "/flexlink/encoder": (EncoderReading, SENSOR_QOS),
-    "/flexlink/strain_gauge": (StrainGaugeReading, SENSOR_QOS),
-    "/flexlink/joint_states": (JointState, SENSOR_QOS),
-    "/flexlink/ground_truth": (PlantGroundTruth, SENSOR_QOS),
-    "/flexlink/motor_voltage": (MotorCommand, COMMAND_QOS),
-    "/flexlink/motor_drive": (MotorDrive, COMMAND_QOS),
+    f"{NS}/encoder": (EncoderReading, SENSOR_QOS),
+    f"{NS}/strain_gauge": (StrainGaugeReading, SENSOR_QOS),
+    f"{NS}/joint_states": (JointState, SENSOR_QOS),
+    f"{NS}/ground_truth": (PlantGroundTruth, SENSOR_QOS),
+    f"{NS}/motor_voltage": (MotorCommand, COMMAND_QOS),
+    f"{NS}/motor_drive": (MotorDrive, COMMAND_QOS),
     "/clock": (Clock, 10),
 }
 
@@ -69,12 +79,12 @@ def _messages(j: int) -> dict[str, object]:
     clock = Clock()
     clock.clock.sec, clock.clock.nanosec = sec, nsec
     return {
-        "/flexlink/encoder": enc,
-        "/flexlink/strain_gauge": StrainGaugeReading(header=enc.header, tick=j),
-        "/flexlink/joint_states": joint,
-        "/flexlink/ground_truth": truth,
-        "/flexlink/motor_voltage": MotorCommand(header=enc.header, tick=j, voltage_v=1.0),
-        "/flexlink/motor_drive": MotorDrive(header=enc.header, tick=j, enabled=True),
+        f"{NS}/encoder": enc,
+        f"{NS}/strain_gauge": StrainGaugeReading(header=enc.header, tick=j),
+        f"{NS}/joint_states": joint,
+        f"{NS}/ground_truth": truth,
+        f"{NS}/motor_voltage": MotorCommand(header=enc.header, tick=j, voltage_v=1.0),
+        f"{NS}/motor_drive": MotorDrive(header=enc.header, tick=j, enabled=True),
         "/clock": clock,
     }
 
@@ -135,7 +145,7 @@ def live(duration_s: float, executor_kind: str, workdir: Path) -> dict[str, obje
     argv = [
         str(exe), "--ros-args", "-p", f"output_dir:={workdir}", "-p", "bag_name:=bag",
         "-p", "discovery_period_s:=0.2", "-p", f"executor:={executor_kind}",
-        "-p", "parameter_namespace:=''",
+        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*', '/clock']",
     ]  # fmt: skip
     run = _publish_phase(argv, duration_s, workdir / "recorder.log")
     # The floor, side by side: a raw subscriber whose callback does nothing, same executor.
@@ -158,6 +168,7 @@ def live(duration_s: float, executor_kind: str, workdir: Path) -> dict[str, obje
         "topics": len(TOPICS),
         "messages_published": n * len(TOPICS),
         "messages_recorded": sum(counts.get(t, 0) for t in TOPICS),
+        "ros_domain_id": int(os.environ["ROS_DOMAIN_ID"]),
         "lost_per_topic": lost,
         "missed_ticks_per_topic": missed,
         "zero_loss": all(v == 0 for v in lost.values()),
@@ -199,13 +210,13 @@ def null_subscriber(executor_kind: str) -> None:
 
 
 def offline(count: int, workdir: Path) -> dict[str, object]:
-    data = serialize_message(_messages(12345)["/flexlink/encoder"])
+    data = serialize_message(_messages(12345)[f"{NS}/encoder"])
     out: dict[str, object] = {"message_bytes": len(data), "messages": count}
     for compression in ("zstd", "lz4", "none"):
         path = workdir / f"offline_{compression}"
         start = time.perf_counter()
         with BagWriter(path, WriterOptions(compression=compression, min_free_bytes=0)) as bag:
-            cid = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
+            cid = bag.add_topic(f"{NS}/encoder", "flexlink_msgs/msg/EncoderReading")
             t0 = time.time_ns()
             for j in range(count):
                 bag.write(cid, t0 + j * 1000, data)
