@@ -35,7 +35,7 @@ from std_srvs.srv import SetBool
 from flexlink_msgs.msg import MotorDrive, PlantGroundTruth, Setpoint
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
-__all__ = ["EpisodeClient", "EpisodeError", "EpisodeResult"]
+__all__ = ["EpisodeClient", "EpisodeError", "EpisodeResult", "running_graph_nodes"]
 
 _GT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -396,3 +396,34 @@ def init_context(args: list[str] | None = None, domain_id: int | None = None) ->
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO, **kwargs)
     return context
+
+
+def running_graph_nodes(
+    namespace: str = "/flexlink",
+    domain_id: int | None = None,
+    wait_s: float = 1.5,
+    names: tuple[str, ...] = ("plant", "driver", "amplifier", "controller"),
+) -> list[str]:
+    """Return the graph nodes (``<namespace>/<name>``) already running on the ROS domain.
+
+    Listens for ``wait_s`` [s] (discovery of running participants takes a moment). Used by
+    ``flexlink up`` to refuse starting a second graph on the same topics.
+    """
+    context = init_context(domain_id=domain_id)
+    node = Node("graph_probe", namespace=namespace, context=context)
+    executor = make_executor(context)
+    executor.add_node(node)
+    found: set[str] = set()
+    try:
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            for name, ns in node.get_node_names_and_namespaces():
+                if ns == namespace and name in names:
+                    found.add(f"{ns}/{name}")
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown(timeout_sec=0.5)
+        context.try_shutdown()
+    return sorted(found)

@@ -174,6 +174,17 @@ def main(args: argparse.Namespace) -> int:
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
     specs = graph_processes(opts, files)
+    from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
+
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    others = running_graph_nodes(domain_id=args.domain_id)
+    if others:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        raise ChildProcessError(
+            f"another flexlink graph runs on ROS_DOMAIN_ID={domain} ({', '.join(others)}); "
+            "stop it or pick a free domain with --domain-id N"
+        )
     out = subprocess_devnull() if args.quiet else None
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
