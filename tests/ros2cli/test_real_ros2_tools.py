@@ -10,7 +10,9 @@ clone does not need it.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 from pathlib import Path
 
@@ -46,7 +48,8 @@ echo "== interface"; ros2 interface show flexlink_msgs/msg/EncoderReading
 cd "$WORK"
 setsid ros2 launch flexlink_bringup sim.launch.py record:=false > "$WORK/launch.log" 2>&1 &
 LAUNCH=$!
-trap 'kill -INT -- -$LAUNCH 2>/dev/null || true' EXIT
+echo $LAUNCH > "$WORK/launch.pid"
+trap 'kill -INT -- -$LAUNCH 2>/dev/null || true; ros2 daemon stop >/dev/null 2>&1 || true' EXIT
 for _ in $(seq 60); do
   ros2 topic list 2>/dev/null | grep -q '^/flexlink/encoder$' && break; sleep 0.5
 done
@@ -66,6 +69,7 @@ kill -INT -- -$LAUNCH
 for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
 kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
 trap - EXIT
+ros2 daemon stop >/dev/null 2>&1 || true
 echo "== done"
 """
 
@@ -80,9 +84,27 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
         "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
     }
-    result = subprocess.run(
-        ["bash", "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600, check=False
-    )
+    try:
+        result = subprocess.run(
+            ["bash", "-c", SCRIPT],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=280,
+            check=False,
+        )
+    finally:  # the launch runs in its own session: never leave it behind, whatever happened
+        pid_file = tmp_path / "launch.pid"
+        if pid_file.exists():
+            with contextlib.suppress(ProcessLookupError, ValueError):
+                os.killpg(int(pid_file.read_text()), signal.SIGKILL)
+        subprocess.run(
+            ["bash", "-c", 'source "$VERIFY_ROOT/env.sh"; ros2 daemon stop'],
+            env=env,
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
     out = result.stdout + result.stderr
     assert result.returncode == 0, out[-4000:]
     assert "flexlink_sim plant" in out and "flexlink_sim amplifier" in out
