@@ -163,11 +163,13 @@ class EpisodeClient(Node):
         timeout_s: float = 30.0,
         need_controller: bool = True,
         need_truth: bool = True,
+        need_recorder: bool = False,
     ) -> None:
         """Spin until the plant's services exist and every per-tick topic has both ends.
 
         ``need_truth``: also wait for a ``ground_truth`` publisher (a simulated plant; a hardware
-        driver has none).
+        driver has none). ``need_recorder``: also wait until a node named ``recorder`` subscribes
+        to every per-tick topic, so that a recorded episode starts at tick 0.
 
         Raises
         ------
@@ -195,6 +197,14 @@ class EpisodeClient(Node):
                     missing.append(f"a subscriber of {name}")
             if need_truth and self.count_publishers(self.topic["ground_truth"]) < 1:
                 missing.append(f"a publisher of {self.topic['ground_truth']}")
+            if need_recorder:
+                recorded = [topic for topic, _, _ in ends]
+                recorded += ["ground_truth"] if need_truth else []
+                for topic in recorded:
+                    name = self.topic[topic]
+                    subscribers = self.get_subscriptions_info_by_topic(name)
+                    if not any(info.node_name == "recorder" for info in subscribers):
+                        missing.append(f"the recorder's subscription of {name}")
             if not missing:
                 return
             executor.spin_once(timeout_sec=0.05)

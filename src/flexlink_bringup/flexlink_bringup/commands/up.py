@@ -247,7 +247,12 @@ def _episode(
                     f"a node exited during start-up (return codes {dead}); see its message above"
                 )
             try:
-                client.wait_for_graph(executor, timeout_s=1.0, need_truth=args.plant == "sim")
+                client.wait_for_graph(
+                    executor,
+                    timeout_s=1.0,
+                    need_truth=args.plant == "sim",
+                    need_recorder=args.record and "recorder" not in launcher.skipped,
+                )
                 break
             except EpisodeError:
                 if time.monotonic() > deadline:
