@@ -28,6 +28,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -286,7 +287,9 @@ def run_nodes(
                 on_spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # bad parameters at start-up: a clear message, no traceback
+    except (ValueError, ParameterException) as exc:
+        # bad parameters at start-up (our checks, or rclpy's range check of a -p/params-file
+        # value): one line that names the value, no traceback
         print(f"error: {exc}", file=sys.stderr)
         code = 2
     finally:
