@@ -202,6 +202,20 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                 raise ValueError(f"driver: cannot configure the board: {self.fault}")
             self.trigger_activate()
 
+    def _drain_topics(self, budget_s: float = 0.02) -> None:
+        """Process what queued on the topics while a move blocked them, before the next episode.
+
+        E.g. a drive answering a tick of the previous episode: handled now, while no episode runs,
+        it is ignored; handled after ``run_episode`` started, it would make every new drive look
+        stale (its tick is higher).
+        """
+        rt = self.runtime
+        if rt is None:
+            return
+        end = time.perf_counter() + budget_s
+        while time.perf_counter() < end:
+            rt.executor.spin_once(timeout_sec=0.002)
+
     def _stopping(self) -> bool:
         return self.runtime is not None and self.runtime.stop.is_set()
 
@@ -461,6 +475,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                 response.message = self.fault
                 return response
             self.io.write_volts(0.0)
+            self._drain_topics()
             self.tick = 0
             self.duration_s = duration
             self.setpoint_rad = setpoint
