@@ -15,7 +15,9 @@ setup(
     zip_safe=True,
     maintainer="flexlink maintainers",
     maintainer_email="maintainers@flexlink.dev",
-    description="Recording runs as rosbag2 MCAP bags, recovery, replay, reports, and the Foxglove bridge.",
+    description=(
+        "Recording runs as rosbag2 MCAP bags, recovery, replay, reports, and the Foxglove bridge."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer="flexlink maintainers",
     maintainer_email="maintainers@flexlink.dev",
-    description="Physics of the flexible link (motor, AMM and FEM beam models, amplifier, sensors) and the plant and amplifier nodes.",
+    description="Physics of the flexible link (motor, AMM and FEM beams, amplifier, sensors).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

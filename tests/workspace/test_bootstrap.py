@@ -16,8 +16,13 @@ def _run(env_extra: dict[str, str], tmp_path: Path) -> subprocess.CompletedProce
     env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "PIP_"))}
     env.update(env_extra)
     return subprocess.run(
-        ["bash", str(BOOTSTRAP)], env=env, capture_output=True, text=True, timeout=240,
-        cwd=tmp_path, check=False,
+        ["bash", str(BOOTSTRAP)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        cwd=tmp_path,
+        check=False,
     )
 
 
@@ -28,8 +33,9 @@ def test_missing_python311_is_named(tmp_path: Path) -> None:
         found = shutil.which(tool)
         assert found, tool
         (bin_dir / tool).symlink_to(found)
-    result = _run({"PYTHON": "", "PATH": str(bin_dir), "FLEXLINK_VENV": str(tmp_path / "v")},
-                  tmp_path)
+    result = _run(
+        {"PYTHON": "", "PATH": str(bin_dir), "FLEXLINK_VENV": str(tmp_path / "v")}, tmp_path
+    )
     assert result.returncode == 1
     assert "Python 3.11 is missing" in result.stderr
     assert "Traceback" not in result.stderr
@@ -37,10 +43,7 @@ def test_missing_python311_is_named(tmp_path: Path) -> None:
 
 def test_wrong_python_version_is_named(tmp_path: Path) -> None:
     fake = tmp_path / "python3.11"
-    fake.write_text(
-        "#!/bin/sh\n"
-        "case \"$*\" in *platform*) echo 3.9.2;; *) exit 1;; esac\n"
-    )
+    fake.write_text('#!/bin/sh\ncase "$*" in *platform*) echo 3.9.2;; *) exit 1;; esac\n')
     fake.chmod(0o755)
     result = _run({"PYTHON": str(fake), "FLEXLINK_VENV": str(tmp_path / "v")}, tmp_path)
     assert result.returncode == 1

@@ -25,8 +25,14 @@ REQUIRED_EXECUTABLES: dict[str, set[str]] = {
 
 
 def test_every_package_is_in_the_ament_index() -> None:
-    assert {"flexlink_msgs", "flexlink_sim", "flexlink_control", "flexlink_tuning",
-            "flexlink_record", "flexlink_bringup"} <= set(PACKAGES)
+    assert {
+        "flexlink_msgs",
+        "flexlink_sim",
+        "flexlink_control",
+        "flexlink_tuning",
+        "flexlink_record",
+        "flexlink_bringup",
+    } <= set(PACKAGES)
     for package in PACKAGES:
         prefix = Path(get_package_prefix(package))
         marker = prefix / "share" / "ament_index" / "resource_index" / "packages" / package
@@ -37,7 +43,8 @@ def test_every_package_is_in_the_ament_index() -> None:
 @pytest.mark.parametrize("package", PYTHON_PACKAGES)
 def test_console_scripts_are_where_ros2_run_looks(package: str) -> None:
     declared = {
-        ep.name for ep in metadata.distribution(package).entry_points
+        ep.name
+        for ep in metadata.distribution(package).entry_points
         if ep.group == "console_scripts"
     }
     assert REQUIRED_EXECUTABLES.get(package, set()) <= declared
