@@ -14,7 +14,9 @@ All arrays are batch-first per tick: shape ``(T, B)`` with ``T = round(duration 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from flexlink_sim.amplifier import Amplifier
@@ -24,10 +26,35 @@ from numpy.typing import NDArray
 
 from flexlink_control.tip_feedback import ControlError, TipFeedbackController
 
-__all__ = ["EpisodeRecord", "simulate_episode"]
+__all__ = ["RECORD_FIELDS", "SCORING_FIELDS", "EpisodeRecord", "simulate_episode"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+RECORD_FIELDS = frozenset(
+    {
+        "encoder_angle_rad",
+        "encoder_counts",
+        "bridge_voltage_v",
+        "sg_tip_deflection_m",
+        "command_v",
+        "drive",
+        "saturated",
+        "hub_angle_rad",
+        "hub_rate_rad_s",
+        "tip_deflection_m",
+        "tip_position_m",
+        "armature_current_a",
+        "limit_low",
+        "limit_high",
+    }
+)
+"""Names of the per-tick (T, B) fields of :class:`EpisodeRecord`."""
+
+SCORING_FIELDS = frozenset(
+    {"encoder_angle_rad", "sg_tip_deflection_m", "saturated", "limit_low", "limit_high"}
+)
+"""What the eq. 4.2 fitness and the unsafe-episode rule read (measured tip, flags)."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +116,7 @@ def simulate_episode(
     *,
     initial_hub_angle_rad: float | FloatArray = 0.0,
     zero_delay: bool = False,
+    fields: Iterable[str] | None = None,
 ) -> EpisodeRecord:
     """Run one regulation episode of the closed loop (eq. 4.1 on the plant of chapter 3).
 
@@ -113,6 +141,18 @@ def simulate_episode(
         Hub angle at t = 0 [rad].
     zero_delay : bool
         Apply d_j during [t_j, t_j+1) instead of d_{j-1}.
+    fields : iterable of str, optional
+        Per-tick fields of :class:`EpisodeRecord` to record (names in :data:`RECORD_FIELDS`);
+        ``None`` records all. A field left out has shape ``(0, B)``; leaving out the ground
+        truth skips its per-tick product (the batch tuner records only what eq. 4.2 and the
+        unsafe rule read: :data:`SCORING_FIELDS`). The recorded values do not depend on it.
+
+    Notes
+    -----
+    The loop calls the unchecked cores of :meth:`Plant.sense`, :meth:`Plant.step`,
+    :meth:`TipFeedbackController.step_readings` and :meth:`Amplifier.drive_of` (the same
+    arithmetic as the public methods) once the inputs are validated here, and computes the
+    limit-switch flags for the whole episode after the loop from the recorded hub angle.
 
     Returns
     -------
@@ -147,62 +187,89 @@ def simulate_episode(
     enc = plant.params.encoder
     theta0 = np.broadcast_to(np.asarray(initial_hub_angle_rad, dtype=float), (B,))
     controller.reset(np.asarray(encoder_counts(theta0, enc) * enc.resolution_rad, float), 0.0)
-    f = np.zeros((T, B))
-    rec = {
-        k: f.copy()
-        for k in (
-            "encoder_angle_rad",
-            "bridge_voltage_v",
-            "sg_tip_deflection_m",
-            "command_v",
-            "drive",
-            "hub_angle_rad",
-            "hub_rate_rad_s",
-            "tip_deflection_m",
-            "tip_position_m",
-            "armature_current_a",
-        )
-    }
-    counts = np.zeros((T, B), dtype=np.int64)
-    flags = {k: np.zeros((T, B), dtype=bool) for k in ("saturated", "limit_low", "limit_high")}
+    want = _resolve_fields(fields)
+    want_truth = [k for k in Plant.TRUTH_OUTPUTS if k in want] or (
+        ["hub_angle_rad"] if want & {"limit_low", "limit_high"} else []
+    )
+
+    def buf(name: str, dtype: type = np.float64) -> NDArray[Any]:
+        return np.zeros((T, B) if name in want else (0, B), dtype=dtype)
+
+    enc_angle = buf("encoder_angle_rad")
+    volts = buf("bridge_voltage_v")
+    sg_defl = buf("sg_tip_deflection_m")
+    command = buf("command_v")
+    drive = buf("drive")
+    counts = buf("encoder_counts", np.int64)
+    saturated = buf("saturated", np.bool_)
+    truth = np.zeros((T, B, len(Plant.TRUTH_OUTPUTS)) if want_truth else (0, B, 0))
+    record_x = len(enc_angle) > 0
+    rec_v, rec_d, rec_c = len(volts) > 0, len(drive) > 0, len(counts) > 0
+    rec_u, rec_sat, rec_y = len(command) > 0, len(saturated) > 0, len(sg_defl) > 0
+    sense = plant._sense_arrays  # unchecked cores: inputs validated above
+    step = plant.step if B == 1 else plant._step_batch
+    truth_out = plant.truth_outputs
+    ctrl = controller.step_readings
+    amp = amplifier.drive_of
     d_prev = np.zeros(B)
     for j in range(T):
-        s = plant.sense(x)
-        tr = plant.truth(x)
-        u = controller.step(s.encoder_angle_rad, s.tip_deflection_m, sp)
-        out = amplifier.apply(u)
-        counts[j] = s.encoder_counts
-        rec["encoder_angle_rad"][j] = s.encoder_angle_rad
-        rec["bridge_voltage_v"][j] = s.bridge_voltage_v
-        rec["sg_tip_deflection_m"][j] = s.tip_deflection_m
-        rec["command_v"][j] = u
-        rec["drive"][j] = out.drive
-        rec["hub_angle_rad"][j] = tr.hub_angle_rad
-        rec["hub_rate_rad_s"][j] = tr.hub_rate_rad_s
-        rec["tip_deflection_m"][j] = tr.tip_deflection_m
-        rec["tip_position_m"][j] = tr.tip_position_m
-        rec["armature_current_a"][j] = tr.armature_current_a
-        flags["saturated"][j] = out.saturated
-        flags["limit_low"][j] = tr.limit_low
-        flags["limit_high"][j] = tr.limit_high
-        x = plant.step(x, out.drive if zero_delay else d_prev)
-        d_prev = out.drive
+        c, theta_m, v, y = sense(x)
+        if want_truth:
+            truth_out(x, out=truth[j])
+        u = ctrl(theta_m, y, sp)
+        d, sat = amp(u)
+        if record_x:
+            enc_angle[j] = theta_m
+        if rec_c:
+            counts[j] = c
+        if rec_v:
+            volts[j] = v
+        if rec_y:
+            sg_defl[j] = y
+        if rec_u:
+            command[j] = u
+        if rec_d:
+            drive[j] = d
+        if rec_sat:
+            saturated[j] = sat
+        x = step(x, d if zero_delay else d_prev)
+        d_prev = d
+    if not want_truth:
+        tr = {k: np.zeros((0, B)) for k in Plant.TRUTH_OUTPUTS}
+    else:
+        tr = {
+            k: np.ascontiguousarray(truth[:, :, i]) if k in want else np.zeros((0, B))
+            for i, k in enumerate(Plant.TRUTH_OUTPUTS)
+        }
+    theta_true = truth[:, :, 0]
+    limit_low = plant.at_low_limit(theta_true) if "limit_low" in want else np.zeros((0, B), bool)
+    limit_high = plant.at_high_limit(theta_true) if "limit_high" in want else np.zeros((0, B), bool)
     return EpisodeRecord(
         time_s=np.arange(T, dtype=np.float64) * plant.dt_s,
         setpoint_rad=sp,
         length_m=plant.length_m,
-        encoder_angle_rad=rec["encoder_angle_rad"],
+        encoder_angle_rad=enc_angle,
         encoder_counts=counts,
-        bridge_voltage_v=rec["bridge_voltage_v"],
-        sg_tip_deflection_m=rec["sg_tip_deflection_m"],
-        command_v=rec["command_v"],
-        drive=rec["drive"],
-        saturated=flags["saturated"],
-        hub_angle_rad=rec["hub_angle_rad"],
-        hub_rate_rad_s=rec["hub_rate_rad_s"],
-        tip_deflection_m=rec["tip_deflection_m"],
-        tip_position_m=rec["tip_position_m"],
-        armature_current_a=rec["armature_current_a"],
-        limit_low=flags["limit_low"],
-        limit_high=flags["limit_high"],
+        bridge_voltage_v=volts,
+        sg_tip_deflection_m=sg_defl,
+        command_v=command,
+        drive=drive,
+        saturated=saturated,
+        hub_angle_rad=tr["hub_angle_rad"],
+        hub_rate_rad_s=tr["hub_rate_rad_s"],
+        tip_deflection_m=tr["tip_deflection_m"],
+        tip_position_m=tr["tip_position_m"],
+        armature_current_a=tr["armature_current_a"],
+        limit_low=limit_low,
+        limit_high=limit_high,
     )
+
+
+def _resolve_fields(fields: Iterable[str] | None) -> frozenset[str]:
+    if fields is None:
+        return RECORD_FIELDS
+    want = frozenset(fields)
+    unknown = sorted(want - RECORD_FIELDS)
+    if unknown:
+        raise ControlError(f"unknown record fields {unknown}; known: {sorted(RECORD_FIELDS)}")
+    return want

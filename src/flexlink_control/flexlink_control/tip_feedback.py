@@ -202,6 +202,33 @@ class TipFeedbackController:
             _finite("hub_angle_rad", theta)
             _finite("tip_deflection_m", y)
             _finite("setpoint_rad", sp)
+        return self._step_core(theta, y, sp)
+
+    def step_readings(
+        self, hub_angle_rad: FloatArray, tip_deflection_m: FloatArray, setpoint_rad: FloatArray
+    ) -> FloatArray:
+        """Lean :meth:`step` for the closed-loop hot path (same arithmetic and state update).
+
+        Checks only that the tip deflection is finite (the encoder angle is counts times the
+        resolution, always finite); shapes and the setpoint are the caller's to validate once.
+
+        Parameters
+        ----------
+        hub_angle_rad, tip_deflection_m : ndarray, shape (B,)
+            Readings [rad], [m].
+        setpoint_rad : ndarray, shape (B,)
+            theta_des [rad], finite.
+
+        Returns
+        -------
+        ndarray, shape (B,)
+            Command voltage u [V].
+        """
+        if not np.isfinite(tip_deflection_m).all():
+            return self.step(hub_angle_rad, tip_deflection_m, setpoint_rad)  # raises
+        return self._step_core(hub_angle_rad, tip_deflection_m, setpoint_rad)
+
+    def _step_core(self, theta: FloatArray, y: FloatArray, sp: FloatArray) -> FloatArray:
         b0, a1 = self._b0, self._a1
         # r_k = b0 (v_k - v_{k-1}) - a1 r_{k-1}
         self.hub_rate_rad_s *= -a1

@@ -136,19 +136,53 @@ class Amplifier:
         bad = ~np.isfinite(u)
         self.bad_command_count += bad
         u = np.where(bad | ~en, 0.0, u)
-        p = self.params
         zeros = np.zeros(self.batch)
         if self.mode == "current":
-            folded = self.thermal_a2 > self._cont2
-            limit = np.where(folded, p.max_continuous_current_a, p.peak_current_a)
-            raw = p.current_gain_a_v * u
-            out = np.clip(raw, -limit, limit)
-            saturated = out != raw
-            self.thermal_a2 = self._decay * self.thermal_a2 + (1.0 - self._decay) * out**2
+            out, saturated, folded, raw, limit = self._current_core(u)
             return AmplifierOutput(out, zeros, out, saturated, bad, folded & (np.abs(raw) > limit))
+        out, saturated = self._voltage_core(u)
+        return AmplifierOutput(zeros, out, out, saturated, bad, np.zeros(self.batch, dtype=bool))
+
+    def drive_of(self, command_v: FloatArray) -> tuple[FloatArray, BoolArray]:
+        """Lean :meth:`apply` for the closed-loop hot path: ``(drive, saturated)``, shape (B,).
+
+        Same arithmetic and state update as ``apply(command_v)`` with every channel enabled;
+        a non-finite command takes the full :meth:`apply` path (zero output, counted).
+
+        Parameters
+        ----------
+        command_v : ndarray, shape (B,)
+            Controller output u [V] (shape not checked).
+        """
+        if not np.isfinite(command_v).all():
+            o = self.apply(command_v)
+            return o.drive, o.saturated
+        if self.mode == "current":
+            out, saturated, _folded, _raw, _limit = self._current_core(command_v)
+            return out, saturated
+        return self._voltage_core(command_v)
+
+    def _current_core(
+        self, u: FloatArray
+    ) -> tuple[FloatArray, BoolArray, BoolArray, FloatArray, FloatArray]:
+        p = self.params
+        folded = self.thermal_a2 > self._cont2
+        raw = p.current_gain_a_v * u
+        if folded.any():
+            limit = np.where(folded, p.max_continuous_current_a, p.peak_current_a)
+            out = np.clip(raw, -limit, limit)
+        else:  # same values as the array bounds, cheaper
+            limit = np.full(self.batch, p.peak_current_a)
+            out = np.clip(raw, -p.peak_current_a, p.peak_current_a)
+        saturated = out != raw
+        self.thermal_a2 = self._decay * self.thermal_a2 + (1.0 - self._decay) * out**2
+        return out, saturated, folded, raw, limit
+
+    def _voltage_core(self, u: FloatArray) -> tuple[FloatArray, BoolArray]:
+        p = self.params
         raw = p.voltage_gain_v_v * u
         out = np.clip(raw, -p.max_voltage_v, p.max_voltage_v)
-        return AmplifierOutput(zeros, out, out, out != raw, bad, np.zeros(self.batch, dtype=bool))
+        return out, out != raw
 
 
 class Watchdog:

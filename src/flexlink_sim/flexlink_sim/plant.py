@@ -17,6 +17,7 @@ Sensors (:meth:`Plant.sense`) have the real resolution, see :mod:`flexlink_sim.s
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -288,6 +289,17 @@ class Plant:
         d = self._drive_array(drive)
         if not np.isfinite(d).all():
             raise PlantError(f"drive must be finite, got {d}")
+        return self._step_batch(x, d, xr)
+
+    def _step_batch(self, x: FloatArray, d: FloatArray, xr: FloatArray | None = None) -> FloatArray:
+        """Unchecked batch step (B > 1): ``x`` (B, n) and a finite drive ``d`` (B,).
+
+        ``xr`` is ``x @ self._W`` when the caller has it. The one implementation behind
+        :meth:`step` for B > 1 and the episode loop of ``flexlink_control.episode``.
+        """
+        n = self.n_states
+        if xr is None:
+            xr = x @ self._W
         if self._current:
             emf_b = xr[:, n]
             total_b = d + emf_b
@@ -295,8 +307,10 @@ class Plant:
             self.compliance_limited[:] = limited_b
             if limited_b.any():
                 d = np.where(limited_b, np.copysign(self._imax, total_b) - emf_b, d)
-        x_next = xr[:, :n] + d[:, None] * self._Gamma
-        theta_b = xr[:, n + 1] + d * self._gamma_theta
+        x_next = d[:, None] * self._Gamma
+        x_next += xr[:, :n]
+        theta_b = d * self._gamma_theta
+        theta_b += xr[:, n + 1]
         over = theta_b > self._high
         under = theta_b < self._low
         if over.any() or under.any():
@@ -336,6 +350,18 @@ class Plant:
         -------
         SensorReadings
         """
+        counts, angle, sampled, defl = self._sense_arrays(x)
+        return SensorReadings(
+            encoder_counts=counts,
+            encoder_angle_rad=angle,
+            bridge_voltage_v=sampled,
+            tip_deflection_m=defl,
+        )
+
+    def _sense_arrays(
+        self, x: FloatArray
+    ) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
+        """Unchecked core of :meth:`sense`: (counts, encoder angle, sampled volts, deflection)."""
         p = self.params
         theta, volts = (x @ self._sense_cols).T
         counts = sensors.encoder_counts(theta, p.encoder)
@@ -344,12 +370,8 @@ class Plant:
         sampled = sensors.adc_quantize(volts, p.strain_gauge)
         strain = sensors.strain_from_bridge(sampled, p.strain_gauge)
         defl = sensors.deflection_from_strain(strain, self._gauge_to_tip, p.link.thickness_m)
-        return SensorReadings(
-            encoder_counts=counts,
-            encoder_angle_rad=np.asarray(counts * p.encoder.resolution_rad, dtype=np.float64),
-            bridge_voltage_v=sampled,
-            tip_deflection_m=defl,
-        )
+        angle = np.asarray(counts * p.encoder.resolution_rad, dtype=np.float64)
+        return counts, angle, sampled, defl
 
     def truth(self, x: FloatArray, drive: FloatArray | float | None = None) -> GroundTruth:
         """Ground truth at state ``x`` (pure: no noise drawn).
@@ -367,7 +389,7 @@ class Plant:
         """
         m = self.model
         nd = self.ndof
-        theta, rate, tip_def, tip_pos, current = (x @ self._truth_cols).T.copy()
+        theta, rate, tip_def, tip_pos, current = self.truth_outputs(x).T.copy()
         if self.config.drive == "torque":
             torque = (
                 np.full(self.batch, np.nan)
@@ -385,6 +407,64 @@ class Plant:
             tip_position_m=tip_pos,
             armature_current_a=current,
             hub_torque_nm=torque,
-            limit_low=theta <= self._low + _STOP_TOL_RAD,
-            limit_high=theta >= self._high - _STOP_TOL_RAD,
+            limit_low=self.at_low_limit(theta),
+            limit_high=self.at_high_limit(theta),
         )
+
+    TRUTH_OUTPUTS = (
+        "hub_angle_rad",
+        "hub_rate_rad_s",
+        "tip_deflection_m",
+        "tip_position_m",
+        "armature_current_a",
+    )
+    """Columns of :meth:`truth_outputs`, in order."""
+
+    def truth_outputs(self, x: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        """Return the linear ground-truth outputs of :attr:`TRUTH_OUTPUTS` at ``x`` (pure).
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n_states)
+            States (a batch (B, n) or a whole episode (T, B, n)).
+        out : ndarray, shape (..., 5), optional
+            Written in place when given.
+
+        Returns
+        -------
+        ndarray, shape (..., 5)
+            theta [rad], theta_dot [rad/s], y(L) [m], p(L) [m], i_a [A].
+        """
+        if out is None:
+            return np.asarray(x @ self._truth_cols)
+        return np.matmul(x, self._truth_cols, out=out)
+
+    def at_low_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
+        """Hub at (or beyond) the low limit switch, elementwise on angles [rad] of any shape."""
+        return np.asarray(hub_angle_rad <= self._low + _STOP_TOL_RAD)
+
+    def at_high_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
+        """Hub at (or beyond) the high limit switch, elementwise on angles [rad] of any shape."""
+        return np.asarray(hub_angle_rad >= self._high - _STOP_TOL_RAD)
+
+    def with_batch(self, batch: int) -> Plant:
+        """Return a noise-free plant of the same model with ``batch`` arms (no model rebuild).
+
+        Parameters
+        ----------
+        batch : int
+            Number of plants ``B`` (>= 1).
+
+        Returns
+        -------
+        Plant
+            Shares the (read-only) model and discrete matrices with this plant.
+        """
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise PlantError(f"batch must be an integer >= 1, got {batch!r}")
+        new = copy.copy(self)
+        new.batch = int(batch)
+        new._shape = (new.batch, self.n_states)
+        new._rng = None
+        new.compliance_limited = np.zeros(new.batch, dtype=bool)
+        return new
