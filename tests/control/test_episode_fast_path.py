@@ -171,20 +171,33 @@ def test_a_nan_command_takes_the_amplifier_fault_path_as_in_the_reference() -> N
     np.testing.assert_array_equal(ref_objs[2].bad_command_count, fast_objs[2].bad_command_count)
 
 
-def test_a_field_selection_records_the_same_values_and_leaves_the_rest_empty() -> None:
-    full = simulate_episode(*_objects("current", "amm", 6, WILD, None), 0.6, 0.5)
-    part = simulate_episode(
-        *_objects("current", "amm", 6, WILD, None), 0.6, 0.5, fields=SCORING_FIELDS
+@pytest.mark.parametrize(
+    "selection",
+    [SCORING_FIELDS, {"limit_high"}, {"command_v"}, {"tip_position_m", "limit_low"}, set()],
+)
+def test_a_field_selection_records_the_same_values_and_leaves_the_rest_empty(
+    selection: set[str],
+) -> None:
+    # the large kp with a negative kf drives hubs onto both stops
+    gains = TipFeedbackGains(
+        np.array([17.9569, 2000.0, 2000.0]),
+        np.array([3.9904, 0.0, 0.0]),
+        np.array([1.25, -300, -300]),
     )
+    sp = np.array([0.6, 0.6, -0.6])
+    full = simulate_episode(*_objects("current", "amm", 3, gains, None), sp, 0.8)
+    part = simulate_episode(*_objects("current", "amm", 3, gains, None), sp, 0.8, fields=selection)
+    assert full.limit_high.any() and full.limit_low.any()
     for f in fields(EpisodeRecord):
         if f.name not in RECORD_FIELDS:
             continue
         got = getattr(part, f.name)
-        if f.name in SCORING_FIELDS:
+        if f.name in selection:
             np.testing.assert_array_equal(got, getattr(full, f.name), err_msg=f.name)
         else:
-            assert got.shape == (0, 6), f.name
-    np.testing.assert_array_equal(part.measured_tip_position_m, full.measured_tip_position_m)
+            assert got.shape == (0, 3), f.name
+    if selection == SCORING_FIELDS:
+        np.testing.assert_array_equal(part.measured_tip_position_m, full.measured_tip_position_m)
 
 
 def test_an_unknown_field_is_named() -> None:

@@ -188,9 +188,10 @@ def simulate_episode(
     theta0 = np.broadcast_to(np.asarray(initial_hub_angle_rad, dtype=float), (B,))
     controller.reset(np.asarray(encoder_counts(theta0, enc) * enc.resolution_rad, float), 0.0)
     want = _resolve_fields(fields)
-    want_truth = [k for k in Plant.TRUTH_OUTPUTS if k in want] or (
-        ["hub_angle_rad"] if want & {"limit_low", "limit_high"} else []
-    )
+    # the ground truth of a whole episode as (T, B, 5) when any of it is wanted; for the limit
+    # flags alone one (B, 5) product per tick and the flags of that tick
+    want_truth = any(k in want for k in Plant.TRUTH_OUTPUTS)
+    flags_only = not want_truth and bool(want & {"limit_low", "limit_high"})
 
     def buf(name: str, dtype: type = np.float64) -> NDArray[Any]:
         return np.zeros((T, B) if name in want else (0, B), dtype=dtype)
@@ -202,7 +203,13 @@ def simulate_episode(
     drive = buf("drive")
     counts = buf("encoder_counts", np.int64)
     saturated = buf("saturated", np.bool_)
-    truth = np.zeros((T, B, len(Plant.TRUTH_OUTPUTS)) if want_truth else (0, B, 0))
+    n_truth = len(Plant.TRUTH_OUTPUTS)
+    truth = np.zeros((T, B, n_truth) if want_truth else (0, B, n_truth))
+    scratch = np.zeros((B, n_truth))
+    limit_low = buf("limit_low", np.bool_)
+    limit_high = buf("limit_high", np.bool_)
+    at_low, at_high = plant.at_low_limit, plant.at_high_limit
+    rec_lo, rec_hi = len(limit_low) > 0, len(limit_high) > 0
     record_x = len(enc_angle) > 0
     rec_v, rec_d, rec_c = len(volts) > 0, len(drive) > 0, len(counts) > 0
     rec_u, rec_sat, rec_y = len(command) > 0, len(saturated) > 0, len(sg_defl) > 0
@@ -216,6 +223,12 @@ def simulate_episode(
         c, theta_m, v, y = sense(x)
         if want_truth:
             truth_out(x, out=truth[j])
+        elif flags_only:
+            theta_true = truth_out(x, out=scratch)[:, 0]
+            if rec_lo:
+                limit_low[j] = at_low(theta_true)
+            if rec_hi:
+                limit_high[j] = at_high(theta_true)
         u = ctrl(theta_m, y, sp)
         d, sat = amp(u)
         if record_x:
@@ -234,16 +247,14 @@ def simulate_episode(
             saturated[j] = sat
         x = step(x, d if zero_delay else d_prev)
         d_prev = d
-    if not want_truth:
-        tr = {k: np.zeros((0, B)) for k in Plant.TRUTH_OUTPUTS}
-    else:
-        tr = {
-            k: np.ascontiguousarray(truth[:, :, i]) if k in want else np.zeros((0, B))
-            for i, k in enumerate(Plant.TRUTH_OUTPUTS)
-        }
-    theta_true = truth[:, :, 0]
-    limit_low = plant.at_low_limit(theta_true) if "limit_low" in want else np.zeros((0, B), bool)
-    limit_high = plant.at_high_limit(theta_true) if "limit_high" in want else np.zeros((0, B), bool)
+    tr = {
+        k: np.ascontiguousarray(truth[:, :, i]) if k in want else np.zeros((0, B))
+        for i, k in enumerate(Plant.TRUTH_OUTPUTS)
+    }
+    if want_truth and rec_lo:
+        limit_low = at_low(truth[:, :, 0])
+    if want_truth and rec_hi:
+        limit_high = at_high(truth[:, :, 0])
     return EpisodeRecord(
         time_s=np.arange(T, dtype=np.float64) * plant.dt_s,
         setpoint_rad=sp,

@@ -9,12 +9,13 @@ then scores the measured tip position ``L * encoder angle + strain-gauge deflect
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
-from flexlink_control.episode import simulate_episode
+from flexlink_control.episode import SCORING_FIELDS, simulate_episode
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
@@ -30,19 +31,26 @@ __all__ = ["BatchBackend"]
 
 
 @lru_cache(maxsize=8)
-def _plant(preset: str, model: Literal["amm", "fem"], dt_s: float, batch: int) -> Plant:
-    """Return a noise-free plant of ``batch`` arms, built once per process and shape.
-
-    Reusing it is safe: ``simulate_episode`` starts every episode from ``initial_state`` and a
-    noise-free plant holds no other state between episodes.
-    """
+def _base_plant(preset: str, model: Literal["amm", "fem"], dt_s: float) -> Plant:
+    """Return a noise-free single plant, built once per process and model."""
     return Plant(
         load_preset(preset),
         ModelConfig(model=model),
         dt_s=dt_s,
-        batch=batch,
+        batch=1,
         noise_seed=None,
     )
+
+
+@lru_cache(maxsize=8)
+def _plant(preset: str, model: Literal["amm", "fem"], dt_s: float, batch: int) -> Plant:
+    """Return a noise-free plant of ``batch`` arms, built once per process and shape.
+
+    Reusing it is safe: ``simulate_episode`` starts every episode from ``initial_state`` and a
+    noise-free plant holds no other state between episodes. Every batch size shares one model
+    (:meth:`Plant.with_batch`), so a new chunk size costs no model build.
+    """
+    return _base_plant(preset, model, dt_s).with_batch(batch)
 
 
 @dataclass(frozen=True)
@@ -57,10 +65,20 @@ class BatchBackend:
         Preset, model, setpoint, duration, tick period.
     fitness : FitnessSettings
         Eq. 4.2 weights and the unsafe rule.
+    chunk_size : int
+        Largest batch simulated at once by :meth:`__call__`; a longer list of candidates is
+        split into chunks of at most this many rows (memory ~ 40 B x chunk x ticks). The
+        fitness of a candidate does not depend on the chunking.
     """
 
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
     fitness: FitnessSettings = field(default_factory=FitnessSettings)
+    chunk_size: int = 1000
+
+    def __post_init__(self) -> None:
+        c = self.chunk_size
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
+            raise TuningError(f"chunk_size must be an integer >= 1, got {c!r}")
 
     def params(self) -> PlantParams:
         """Return the validated physical preset."""
@@ -71,8 +89,17 @@ class BatchBackend:
         """``L * theta_d`` [m]."""
         return float(self.params().link.length_m * self.episode.setpoint_rad)
 
-    def simulate(self, gains: NDArray[np.float64]) -> Any:
-        """Run the batch of episodes and return the ``EpisodeRecord`` ((T, N) arrays)."""
+    def simulate(self, gains: NDArray[np.float64], *, fields: Iterable[str] | None = None) -> Any:
+        """Run the batch of episodes and return the ``EpisodeRecord`` ((T, N) arrays).
+
+        Parameters
+        ----------
+        gains : ndarray, shape (N, 3)
+            ``[kp, kd, kf]`` per candidate [V/rad, V s/rad, V s/m].
+        fields : iterable of str, optional
+            Record only these fields (``flexlink_control.episode.RECORD_FIELDS``); all by
+            default.
+        """
         g = np.asarray(gains, dtype=np.float64)
         if g.ndim != 2 or g.shape[1] != 3:
             raise TuningError(f"gains must be (N, 3) [kp, kd, kf], got shape {g.shape}")
@@ -89,7 +116,7 @@ class BatchBackend:
         )
         amp = Amplifier(params.amplifier, mode="current", batch=n, dt_s=ep.dt_s)
         with np.errstate(all="ignore"):
-            return simulate_episode(plant, ctrl, amp, ep.setpoint_rad, ep.duration_s)
+            return simulate_episode(plant, ctrl, amp, ep.setpoint_rad, ep.duration_s, fields=fields)
 
     def score(self, record: Any) -> NDArray[np.float64]:
         """Penalised eq. 4.2 fitness ``(N,)`` [m^2 s] of an ``EpisodeRecord``."""
@@ -107,9 +134,27 @@ class BatchBackend:
             saturated=getattr(record, "saturated", None),
         )
 
-    def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Fitness ``(N,)`` [m^2 s] of ``(N, 3)`` gains."""
+    def __call__(
+        self, gains: NDArray[np.float64], *, chunk_size: int | None = None
+    ) -> NDArray[np.float64]:
+        """Fitness ``(N,)`` [m^2 s] of ``(N, 3)`` gains, simulated in chunks.
+
+        Parameters
+        ----------
+        gains : ndarray, shape (N, 3)
+            ``[kp, kd, kf]`` per candidate.
+        chunk_size : int, optional
+            Overrides :attr:`chunk_size` for this call.
+        """
         g = np.asarray(gains, dtype=np.float64)
         if g.shape[0] == 0:
             return np.zeros(0)
-        return self.score(self.simulate(g))
+        c = self.chunk_size if chunk_size is None else chunk_size
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
+            raise TuningError(f"chunk_size must be an integer >= 1, got {c!r}")
+        return np.concatenate(
+            [
+                self.score(self.simulate(g[i : i + c], fields=SCORING_FIELDS))
+                for i in range(0, g.shape[0], c)
+            ]
+        )

@@ -1,0 +1,94 @@
+"""Batch backend: fitness pinned to the tick-by-tick definition, independent of the chunking."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
+from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.model import ModelConfig
+from flexlink_sim.params import load_preset
+from flexlink_sim.plant import Plant
+from flexlink_sim.sensors import encoder_counts
+from flexlink_tuning.batch import BatchBackend
+from flexlink_tuning.core import TuningError
+from flexlink_tuning.settings import EpisodeSettings
+
+# thesis GA and BFO gains (section 4.3) and three that saturate or hit a stop
+GAINS = np.array(
+    [
+        [17.9569, 3.9904, 1.2505],
+        [22.6, 2.5, 9.9],
+        [80.0, 0.1, 50.0],
+        [400.0, 0.0, 0.0],
+        [5.0, 8.0, 90.0],
+    ]
+)
+EPISODE = EpisodeSettings(duration_s=1.0)
+
+
+def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
+    """Eq. 4.2 on an episode run by definition: the public per-tick calls, one tick at a time."""
+    ep = backend.episode
+    params = load_preset(ep.preset)
+    B = gains.shape[0]
+    plant = Plant(params, ModelConfig(model=ep.model), dt_s=ep.dt_s, batch=B)
+    ctrl = TipFeedbackController(
+        TipFeedbackGains(gains[:, 0].copy(), gains[:, 1].copy(), gains[:, 2].copy()),
+        dt_s=ep.dt_s,
+        batch=B,
+    )
+    amp = Amplifier(params.amplifier, batch=B, dt_s=ep.dt_s)
+    enc = params.encoder
+    ctrl.reset(np.asarray(encoder_counts(np.zeros(B), enc) * enc.resolution_rad, float), 0.0)
+    sp = np.full(B, ep.setpoint_rad)
+    x = plant.initial_state(0.0)
+    d_prev = np.zeros(B)
+    p, low, high, sat = [], [], [], []
+    for _ in range(round(ep.duration_s / ep.dt_s)):
+        s = plant.sense(x)
+        tr = plant.truth(x)
+        o = amp.apply(ctrl.step(s.encoder_angle_rad, s.tip_deflection_m, sp))
+        p.append(params.link.length_m * s.encoder_angle_rad + s.tip_deflection_m)
+        low.append(tr.limit_low)
+        high.append(tr.limit_high)
+        sat.append(o.saturated)
+        x = plant.step(x, d_prev)
+        d_prev = o.drive
+    rec = SimpleNamespace(
+        time_s=np.arange(len(p)) * ep.dt_s,
+        measured_tip_position_m=np.stack(p),
+        limit_low=np.stack(low),
+        limit_high=np.stack(high),
+        saturated=np.stack(sat),
+    )
+    return backend.score(rec)
+
+
+def test_fitness_matches_the_tick_by_tick_definition_for_any_chunking() -> None:
+    backend = BatchBackend(EPISODE)
+    ref = _reference_fitness(backend, GAINS)
+    assert np.all(np.isfinite(ref)) and len(set(ref.tolist())) == len(ref)
+    for chunk in (1, 2, 5, 1000):
+        got = backend(GAINS, chunk_size=chunk)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0, err_msg=f"chunk {chunk}")
+    small = BatchBackend(EPISODE, chunk_size=3)
+    np.testing.assert_allclose(small(GAINS), ref, rtol=1e-12, atol=0.0)
+
+
+def test_a_large_population_is_split_into_chunks_of_the_configured_size() -> None:
+    backend = BatchBackend(EpisodeSettings(duration_s=0.05), chunk_size=4)
+    gains = np.tile(GAINS, (2, 1))  # 10 rows: chunks of 4, 4, 2
+    f = backend(gains)
+    assert f.shape == (10,)
+    np.testing.assert_array_equal(f[:5], f[5:])
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True])
+def test_a_bad_chunk_size_is_named(bad: object) -> None:
+    with pytest.raises(TuningError, match="chunk_size"):
+        BatchBackend(EPISODE, chunk_size=bad)  # type: ignore[arg-type]
+    with pytest.raises(TuningError, match="chunk_size"):
+        BatchBackend(EPISODE)(GAINS, chunk_size=bad)  # type: ignore[arg-type]
