@@ -3,11 +3,13 @@
 Prints one JSON object (``python bench/tuning.py [--seeds 5] [--budget 2500] [--graph]``):
 
 - ``speed``: the thesis' full GA budget (50 x 100 episodes of 2 s at 1 kHz) on the batch backend
-  as the GA calls it (100 batches of 50), beside ``scipy.signal.dlsim`` stepping each episode of
-  the same discrete plant model on its own (open loop, driven by the drive sequence the batch run
-  recorded, so the same model and the same input; measured on ``--dlsim-episodes`` episodes and
-  scaled to 5000), and ``Plant.step`` alone batched; where the time of one tick goes (cProfile);
-  with ``--graph`` the lockstep node graph as a multiple of real time.
+  as the GA calls it (100 batches of 50) and the same 5000 candidates at once in large chunks
+  (``--chunk-sizes``, each twice; same fitness), beside ``scipy.signal.dlsim`` stepping each
+  episode of the same discrete plant model on its own (open loop, driven by the drive sequence
+  the batch run recorded, so the same model and the same input; measured on
+  ``--dlsim-episodes`` episodes and scaled to 5000), and ``Plant.step`` alone batched; where
+  the time of one tick goes (cProfile); with ``--graph`` the lockstep node graph as a multiple
+  of real time.
 - ``comparison``: the thesis GA and BFO against pygad's GA, scipy's differential_evolution and
   nevergrad's NGOpt on the same fitness (eq. 4.2, batch backend) and the same evaluation budget,
   ``--seeds`` seeds each: best fitness, evaluations to come within 1 % of the best found by any
@@ -234,17 +236,41 @@ def thesis_gains(backend: BatchBackend) -> dict[str, Any]:
     return out
 
 
-def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
+def speed(
+    backend: BatchBackend, dlsim_episodes: int, chunk_sizes: tuple[int, ...] = (1000, 5000)
+) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     gens, pop = 100, 50
+    backend(LO + rng.random((pop, 3)) * (HI - LO))  # warm-up: plant build, imports
     # 1) the thesis' GA budget as the GA calls it: 100 batches of 50 closed-loop episodes
     t0 = time.perf_counter()
     last = LO + rng.random((pop, 3)) * (HI - LO)
+    budget_g, budget_f = [], []
     for _ in range(gens):
         g = LO + rng.random((pop, 3)) * (HI - LO)
         last = g
-        backend(g)
+        budget_g.append(g)
+        budget_f.append(backend(g))
     t_batch = time.perf_counter() - t0
+    all_g, f_seq = np.vstack(budget_g), np.concatenate(budget_f)
+    # 1a) the same 5000 candidates handed over at once, simulated in large chunks (issue 6:
+    # <= 3 s); each chunk size twice, alternating, and the fitness must not change
+    chunked: dict[str, list[float]] = {str(c): [] for c in chunk_sizes}
+    chunk_diff = 0.0
+    for c in chunk_sizes:
+        backend(all_g[:c], chunk_size=c)  # warm-up: this batch size's plant and buffers
+    for _ in range(2):
+        for c in chunk_sizes:
+            t0 = time.perf_counter()
+            f_c = backend(all_g, chunk_size=c)
+            chunked[str(c)].append(time.perf_counter() - t0)
+            both = np.isfinite(f_c) & np.isfinite(f_seq)
+            rel = np.abs(f_c - f_seq)[both] / np.maximum(np.abs(f_seq[both]), 1e-300)
+            chunk_diff = max(chunk_diff, float(rel.max(initial=0.0)))
+            if not np.array_equal(np.isfinite(f_c), np.isfinite(f_seq)):
+                chunk_diff = float("inf")
+    best_chunk = min(chunked, key=lambda k: min(chunked[k]))
+    t_chunked = min(chunked[best_chunk])
     # 2) dlsim: each episode on its own, open loop on the same discrete model, same drives
     rec = backend.simulate(last)
     plant = _plant(backend, pop)
@@ -292,7 +318,17 @@ def speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
     return {
         "episodes": n_ep,
         "batch_backend_budget_s": t_batch,
+        "batch_backend_budget_s_means": "100 sequential batches of 50 (as the GA calls it)",
+        "batch_backend_budget_chunked_s": chunked,
+        "batch_backend_budget_chunked_best_s": t_chunked,
+        "batch_backend_budget_chunked_best_chunk": int(best_chunk),
+        "chunked_vs_sequential_fitness_max_rel_diff": chunk_diff,
         "target_budget_s": 3.0,
+        "target_budget_met_chunked": t_chunked <= 3.0,
+        "speedup_chunked_vs_dlsim": t_dlsim * n_ep / t_chunked,
+        "target_speedup_vs_dlsim": 10.0,
+        "target_speedup_met_chunked": t_dlsim * n_ep / t_chunked >= 10.0,
+        "dlsim_budget_is_extrapolated_from_episodes": dlsim_episodes,
         "dlsim_per_episode_s": t_dlsim,
         "dlsim_episodes_measured": dlsim_episodes,
         "dlsim_budget_s_scaled": t_dlsim * n_ep,
@@ -367,6 +403,11 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--budget", type=int, default=2500)
     ap.add_argument("--dlsim-episodes", type=int, default=500)
+    ap.add_argument(
+        "--chunk-sizes",
+        default="1000,5000",
+        help="comma-separated batch-backend chunk sizes for the 5000-episode budget",
+    )
     ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")
     ap.add_argument("--skip-comparison", action="store_true")
     ap.add_argument("--skip-speed", action="store_true")
@@ -377,7 +418,8 @@ def main() -> int:
     result: dict[str, Any] = {"bench": "tuning", "cpu_count": os.cpu_count()}
     result["thesis_gains"] = thesis_gains(backend)
     if not args.skip_speed:
-        result["speed"] = speed(backend, args.dlsim_episodes)
+        chunks = tuple(int(c) for c in args.chunk_sizes.split(","))
+        result["speed"] = speed(backend, args.dlsim_episodes, chunks)
     print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:
