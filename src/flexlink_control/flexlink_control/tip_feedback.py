@@ -198,7 +198,9 @@ class TipFeedbackController:
             raise ControlError(
                 f"readings must have shape ({self.batch},), got {theta.shape} and {y.shape}"
             )
-        if not (np.isfinite(theta).all() and np.isfinite(y).all() and np.isfinite(sp).all()):
+        # a finite sum means every value is finite (any NaN/inf makes the sum NaN/inf); an
+        # overflowing sum of finite values only takes the elementwise check below
+        if not math.isfinite(float(theta.sum()) + float(y.sum()) + float(sp.sum())):
             _finite("hub_angle_rad", theta)
             _finite("tip_deflection_m", y)
             _finite("setpoint_rad", sp)

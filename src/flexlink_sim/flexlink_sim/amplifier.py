@@ -132,14 +132,22 @@ class Amplifier:
                 u = np.full(self.batch, float(u.reshape(-1)[0]))
             else:
                 raise AmplifierError(f"command_v must have shape ({self.batch},), got {u.shape}")
-        en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.batch,))
         bad = ~np.isfinite(u)
         self.bad_command_count += bad
-        u = np.where(bad | ~en, 0.0, u)
+        if enabled is True:  # the common case: skip the enable mask
+            if bad.any():
+                u = np.where(bad, 0.0, u)
+        else:
+            en = np.broadcast_to(np.asarray(enabled, dtype=bool), (self.batch,))
+            u = np.where(bad | ~en, 0.0, u)
         zeros = np.zeros(self.batch)
         if self.mode == "current":
             out, saturated, folded, raw, limit = self._current_core(u)
-            return AmplifierOutput(out, zeros, out, saturated, bad, folded & (np.abs(raw) > limit))
+            if limit is None:  # nothing folded back
+                folded_back = np.zeros(self.batch, dtype=bool)
+            else:
+                folded_back = folded & (np.abs(raw) > limit)
+            return AmplifierOutput(out, zeros, out, saturated, bad, folded_back)
         out, saturated = self._voltage_core(u)
         return AmplifierOutput(zeros, out, out, saturated, bad, np.zeros(self.batch, dtype=bool))
 
@@ -164,7 +172,11 @@ class Amplifier:
 
     def _current_core(
         self, u: FloatArray
-    ) -> tuple[FloatArray, BoolArray, BoolArray, FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, BoolArray, BoolArray, FloatArray, FloatArray | None]:
+        """Apply current mode to a clean command: (out, saturated, folded, raw, limit or None).
+
+        ``limit`` is None when no channel is folded back (every limit is the peak current).
+        """
         p = self.params
         folded = self.thermal_a2 > self._cont2
         raw = p.current_gain_a_v * u
@@ -172,7 +184,7 @@ class Amplifier:
             limit = np.where(folded, p.max_continuous_current_a, p.peak_current_a)
             out = np.clip(raw, -limit, limit)
         else:  # same values as the array bounds, cheaper
-            limit = np.full(self.batch, p.peak_current_a)
+            limit = None
             out = np.clip(raw, -p.peak_current_a, p.peak_current_a)
         saturated = out != raw
         self.thermal_a2 = self._decay * self.thermal_a2 + (1.0 - self._decay) * out**2

@@ -20,6 +20,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -208,6 +209,7 @@ class Plant:
         self._gauge_to_tip = params.link.length_m - sg.position_m
         # voltage compliance: |R_a i_ref + K_b N_r theta_dot| <= V_max
         self._current = config.drive == "current"
+        self._torque = config.drive == "torque"
         self._imax = (
             params.amplifier.max_voltage_v / mot.armature_resistance_ohm if self._current else 0.0
         )
@@ -370,7 +372,7 @@ class Plant:
         sampled = sensors.adc_quantize(volts, p.strain_gauge)
         strain = sensors.strain_from_bridge(sampled, p.strain_gauge)
         defl = sensors.deflection_from_strain(strain, self._gauge_to_tip, p.link.thickness_m)
-        angle = np.asarray(counts * p.encoder.resolution_rad, dtype=np.float64)
+        angle = cast(FloatArray, counts * p.encoder.resolution_rad)  # int64 * float: float64
         return counts, angle, sampled, defl
 
     def truth(self, x: FloatArray, drive: FloatArray | float | None = None) -> GroundTruth:
@@ -389,8 +391,8 @@ class Plant:
         """
         m = self.model
         nd = self.ndof
-        theta, rate, tip_def, tip_pos, current = self.truth_outputs(x).T.copy()
-        if self.config.drive == "torque":
+        theta, rate, tip_def, tip_pos, current = (x @ self._truth_cols).T.copy()
+        if self._torque:
             torque = (
                 np.full(self.batch, np.nan)
                 if drive is None
@@ -407,8 +409,8 @@ class Plant:
             tip_position_m=tip_pos,
             armature_current_a=current,
             hub_torque_nm=torque,
-            limit_low=self.at_low_limit(theta),
-            limit_high=self.at_high_limit(theta),
+            limit_low=theta <= self._low + _STOP_TOL_RAD,  # = at_low_limit(theta), inlined
+            limit_high=theta >= self._high - _STOP_TOL_RAD,  # = at_high_limit(theta)
         )
 
     TRUTH_OUTPUTS = (
@@ -436,16 +438,16 @@ class Plant:
             theta [rad], theta_dot [rad/s], y(L) [m], p(L) [m], i_a [A].
         """
         if out is None:
-            return np.asarray(x @ self._truth_cols)
+            return x @ self._truth_cols  # the same product as in truth()
         return np.matmul(x, self._truth_cols, out=out)
 
     def at_low_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
         """Hub at (or beyond) the low limit switch, elementwise on angles [rad] of any shape."""
-        return np.asarray(hub_angle_rad <= self._low + _STOP_TOL_RAD)
+        return hub_angle_rad <= self._low + _STOP_TOL_RAD
 
     def at_high_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
         """Hub at (or beyond) the high limit switch, elementwise on angles [rad] of any shape."""
-        return np.asarray(hub_angle_rad >= self._high - _STOP_TOL_RAD)
+        return hub_angle_rad >= self._high - _STOP_TOL_RAD
 
     def with_batch(self, batch: int) -> Plant:
         """Return a noise-free plant of the same model with ``batch`` arms (no model rebuild).
