@@ -323,3 +323,50 @@ def test_hitting_a_limit_switch_holds_the_hub_at_the_stop_and_is_reported(tmp_pa
         graph.spin_until(reported, 5.0, "plant diagnostics reporting the limit switch")
     finally:
         graph.close()
+
+
+def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None:
+    """A drive left over from an earlier episode (a tick ahead of the plant) never acts.
+
+    The test plays the amplifier in realtime: 0 A for every tick, plus at tick 10 one drive of
+    2 A stamped with a tick far ahead. Were it taken as the newest drive, it would be latched for
+    the drive timeout and every later (correct) drive would look stale.
+    """
+    graph = start_graph(tmp_path, nodes=("plant",), mode="realtime", wait=False)
+    try:
+        probe = graph.node("foreign_probe")
+        truth = Recorder()
+        probe.create_subscription(PlantGroundTruth, "ground_truth", truth, PROBE_QOS)
+        pub = probe.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
+
+        def on_encoder(msg: EncoderReading) -> None:
+            d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
+            pub.publish(d)
+            if msg.tick == 10:
+                pub.publish(
+                    MotorDrive(
+                        tick=msg.tick + 100_000,
+                        mode=MotorDrive.MODE_CURRENT,
+                        current_a=2.0,
+                        enabled=True,
+                    )
+                )
+
+        probe.create_subscription(EncoderReading, "encoder", on_encoder, SENSOR_QOS)
+        graph.spin_until(
+            lambda: (
+                pub.get_subscription_count() >= 1
+                and probe.count_publishers("/flexlink/encoder") >= 1
+            ),
+            30.0,
+            "plant",
+        )
+        graph.client.reset(graph.executor, setpoint_rad=0.0, duration_s=0.5)
+        result = graph.client.run(graph.executor, duration_s=0.5, check=graph.check_alive)
+        assert result.success, result.message
+        angles = np.array([m.hub_angle_rad for m in truth.msgs()])
+        assert angles.size > 0
+        assert np.abs(angles).max() < 1e-9, "the foreign 2 A drive moved the hub"
+        assert result.stats["foreign_drives"] == 1
+    finally:
+        graph.close()

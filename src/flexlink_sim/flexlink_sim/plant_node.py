@@ -238,6 +238,9 @@ class PlantNode(Node):
         self.drive_value = 0.0
         self.drive_time = -math.inf
         self.drives: dict[int, float] = {}
+        # Newest tick whose readings went out in this episode: a drive for a later tick can only
+        # be left over from an earlier episode and is ignored.
+        self.published_tick = -1
         self.pub_time: np.ndarray = np.zeros(0)
         self.loop_latency: np.ndarray = np.zeros(0)
         self.lateness: np.ndarray = np.zeros(0)
@@ -250,6 +253,7 @@ class PlantNode(Node):
             "resends": 0,
             "rejected_drives": 0,
             "stale_drives": 0,
+            "foreign_drives": 0,
             "limit_ticks": 0,
             "limit_hits": 0,
         }
@@ -312,6 +316,9 @@ class PlantNode(Node):
         if not msg.enabled or msg.fault:
             value = 0.0
         if not self.running:
+            return
+        if tick > self.published_tick:
+            self.counters["foreign_drives"] += 1
             return
         if tick < self.drive_tick and not msg.fault:
             self.counters["stale_drives"] += 1
@@ -559,6 +566,7 @@ class PlantNode(Node):
         self.drive_value = 0.0
         self.drive_time = -math.inf
         self.drives = {}
+        self.published_tick = -1
         self._resend_cache = {}
         self.running = True
         self.counters["episodes"] += 1
@@ -591,6 +599,7 @@ class PlantNode(Node):
             "resends",
             "rejected_drives",
             "stale_drives",
+            "foreign_drives",
             "limit_ticks",
             "limit_hits",
         ):
@@ -609,6 +618,7 @@ class PlantNode(Node):
             if rt.stop.is_set():
                 return j, "stopped (SIGINT/SIGTERM)"
             self._sample_and_publish(j)
+            self.published_tick = j
             self.counters["ticks"] += 1
             # x_{j+1} = step(x_j, d_{j-1}); with depth 1 also wait for d_j before tick j+1.
             reason = self._wait_for_drive(rt, j + 1 - depth, j)
@@ -676,6 +686,7 @@ class PlantNode(Node):
                 self.counters["late_ticks"] += 1
             drive = self.drive_value if woke - self.drive_time <= drive_timeout else 0.0
             self._sample_and_publish(j)
+            self.published_tick = j
             self._advance(drive)
             self.tick = j + 1
             self.counters["ticks"] += 1
