@@ -220,3 +220,40 @@ def test_with_batch_shares_the_model_and_steps_identically() -> None:
     np.testing.assert_array_equal(big.step(x, d), fresh.step(x, d))
     with pytest.raises(ValueError, match="batch"):
         base.with_batch(0)
+
+
+@pytest.mark.parametrize("model", ["amm", "fem"])
+def test_plant_sense_is_the_sensors_module_chain(model: str) -> None:
+    # Plant.sense precomputes the constants of the sensors functions: same values
+    from flexlink_sim import sensors  # noqa: PLC0415
+
+    params = load_preset("link2")
+    plant = Plant(params, ModelConfig(model=model), batch=200)  # type: ignore[arg-type]
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((200, plant.n_states)) * 0.05
+    s = plant.sense(x)
+    theta = x @ plant.model.hub_angle_row
+    curvature = x @ plant.model.curvature_row
+    sg = params.strain_gauge
+    volts = sensors.bridge_voltage(sensors.surface_strain(curvature, params.link.thickness_m), sg)
+    counts = sensors.encoder_counts(theta, params.encoder)
+    sampled = sensors.adc_quantize(volts, sg)
+    defl = sensors.deflection_from_strain(
+        sensors.strain_from_bridge(sampled, sg),
+        params.link.length_m - sg.position_m,
+        params.link.thickness_m,
+    )
+    np.testing.assert_array_equal(s.encoder_counts, counts)
+    np.testing.assert_array_equal(s.encoder_angle_rad, counts * params.encoder.resolution_rad)
+    np.testing.assert_allclose(s.bridge_voltage_v, sampled, rtol=0, atol=sg.adc_lsb_v)
+    np.testing.assert_allclose(s.tip_deflection_m, defl, rtol=1e-12, atol=1e-6 * defl.std())
+    # on the very voltages the plant sampled, the chain is exact
+    np.testing.assert_array_equal(
+        s.tip_deflection_m,
+        sensors.deflection_from_strain(
+            sensors.strain_from_bridge(s.bridge_voltage_v, sg),
+            params.link.length_m - sg.position_m,
+            params.link.thickness_m,
+        ),
+    )
+    assert len(np.unique(counts)) > 10 and np.ptp(s.bridge_voltage_v) > 10 * sg.adc_lsb_v

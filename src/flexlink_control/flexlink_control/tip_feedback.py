@@ -147,6 +147,7 @@ class TipFeedbackController:
             _finite(f"gain {name}", value)
             arrays.append(value)
         self._kp, self._kd, self._kf = arrays
+        self._neg_kp = -self._kp  # -kp * e, as eq. 4.1 is written (negation is exact)
 
     def reset(
         self, hub_angle_rad: float | FloatArray = 0.0, tip_deflection_m: float | FloatArray = 0.0
@@ -226,8 +227,8 @@ class TipFeedbackController:
         ndarray, shape (B,)
             Command voltage u [V].
         """
-        if not np.isfinite(tip_deflection_m).all():
-            return self.step(hub_angle_rad, tip_deflection_m, setpoint_rad)  # raises
+        if not math.isfinite(tip_deflection_m.sum()):  # NaN/inf (or an overflowing sum)
+            return self.step(hub_angle_rad, tip_deflection_m, setpoint_rad)
         return self._step_core(hub_angle_rad, tip_deflection_m, setpoint_rad)
 
     def _step_core(self, theta: FloatArray, y: FloatArray, sp: FloatArray) -> FloatArray:
@@ -239,7 +240,8 @@ class TipFeedbackController:
         self.tip_rate_m_s += b0 * (y - self._prev_y)
         self._prev_theta[:] = theta
         self._prev_y[:] = y
-        u = -self._kp * (theta - sp) - self._kd * self.hub_rate_rad_s
+        u = self._neg_kp * (theta - sp) - self._kd * self.hub_rate_rad_s
         u -= self._kf * self.tip_rate_m_s
-        lim = self.output_limit_v
-        return np.clip(u, -lim, lim)
+        # clip to +-lim (maximum/minimum: the values of np.clip, NaN kept, less overhead)
+        np.maximum(u, -self.output_limit_v, out=u)
+        return np.minimum(u, self.output_limit_v, out=u)

@@ -162,7 +162,7 @@ class Amplifier:
         command_v : ndarray, shape (B,)
             Controller output u [V] (shape not checked).
         """
-        if not np.isfinite(command_v).all():
+        if not math.isfinite(command_v.sum()):  # NaN/inf (or an overflowing sum)
             o = self.apply(command_v)
             return o.drive, o.saturated
         if self.mode == "current":
@@ -183,9 +183,9 @@ class Amplifier:
         if folded.any():
             limit = np.where(folded, p.max_continuous_current_a, p.peak_current_a)
             out = np.clip(raw, -limit, limit)
-        else:  # same values as the array bounds, cheaper
+        else:  # the values of np.clip with the (all peak) array bounds, cheaper
             limit = None
-            out = np.clip(raw, -p.peak_current_a, p.peak_current_a)
+            out = np.minimum(np.maximum(raw, -p.peak_current_a), p.peak_current_a)
         saturated = out != raw
         self.thermal_a2 = self._decay * self.thermal_a2 + (1.0 - self._decay) * out**2
         return out, saturated, folded, raw, limit

@@ -207,6 +207,16 @@ class Plant:
         self._noise_std = sg.noise_std_v
         self._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
         self._gauge_to_tip = params.link.length_m - sg.position_m
+        enc = params.encoder
+        self._sense_consts = (
+            enc.resolution_rad,
+            enc.quantization == "floor",
+            sg.adc_lsb_v,
+            2 ** (sg.adc_bits - 1),
+            sg.volts_per_strain,  # strain_from_bridge: v / volts_per_strain
+            # deflection_from_strain: strain * (2 L_b^2 / (3 T))
+            2.0 * self._gauge_to_tip**2 / (3.0 * params.link.thickness_m),
+        )
         # voltage compliance: |R_a i_ref + K_b N_r theta_dot| <= V_max
         self._current = config.drive == "current"
         self._torque = config.drive == "torque"
@@ -305,8 +315,7 @@ class Plant:
         if self._current:
             emf_b = xr[:, n]
             total_b = d + emf_b
-            limited_b = np.abs(total_b) > self._imax
-            self.compliance_limited[:] = limited_b
+            limited_b = np.greater(np.abs(total_b), self._imax, out=self.compliance_limited)
             if limited_b.any():
                 d = np.where(limited_b, np.copysign(self._imax, total_b) - emf_b, d)
         x_next = d[:, None] * self._Gamma
@@ -315,7 +324,7 @@ class Plant:
         theta_b += xr[:, n + 1]
         over = theta_b > self._high
         under = theta_b < self._low
-        if over.any() or under.any():
+        if (over | under).any():
             self._stop(x_next, theta_b, over, self._high, 1.0)
             self._stop(x_next, theta_b, under, self._low, -1.0)
         return x_next
@@ -364,15 +373,16 @@ class Plant:
         self, x: FloatArray
     ) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
         """Unchecked core of :meth:`sense`: (counts, encoder angle, sampled volts, deflection)."""
-        p = self.params
+        # the sensors module's functions (encoder_counts, adc_quantize, strain_from_bridge,
+        # deflection_from_strain) with their constants computed once in __init__
+        res, floor, lsb, half, vps, k_defl = self._sense_consts
         theta, volts = (x @ self._sense_cols).T
-        counts = sensors.encoder_counts(theta, p.encoder)
+        counts = sensors._counts(theta, res, floor=floor)
         if self._rng is not None and self._noise_std > 0.0:
             volts = volts + self._noise_std * self._rng.standard_normal(self.batch)
-        sampled = sensors.adc_quantize(volts, p.strain_gauge)
-        strain = sensors.strain_from_bridge(sampled, p.strain_gauge)
-        defl = sensors.deflection_from_strain(strain, self._gauge_to_tip, p.link.thickness_m)
-        angle = cast(FloatArray, counts * p.encoder.resolution_rad)  # int64 * float: float64
+        sampled = sensors._adc(volts, lsb, half)
+        defl = cast(FloatArray, (sampled / vps) * k_defl)
+        angle = cast(FloatArray, counts * res)  # int64 * float: float64
         return counts, angle, sampled, defl
 
     def truth(self, x: FloatArray, drive: FloatArray | float | None = None) -> GroundTruth:

@@ -45,8 +45,17 @@ def encoder_counts(theta_rad: ArrayOrFloat, encoder: EncoderParams) -> NDArray[n
     -------
     ndarray of int64, same shape
     """
-    ratio = np.asarray(theta_rad, dtype=float) / encoder.resolution_rad
-    q = np.floor(ratio) if encoder.quantization == "floor" else np.rint(ratio)
+    return _counts(
+        np.asarray(theta_rad, dtype=float),
+        encoder.resolution_rad,
+        floor=encoder.quantization == "floor",
+    )
+
+
+def _counts(theta: FloatArray, resolution_rad: float, *, floor: bool) -> NDArray[np.int64]:
+    """Core of :func:`encoder_counts` on a float array and precomputed constants."""
+    ratio = theta / resolution_rad
+    q = np.floor(ratio) if floor else np.rint(ratio)
     return q.astype(np.int64)
 
 
@@ -62,11 +71,12 @@ def bridge_voltage(strain: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray
 
 def adc_quantize(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
     """Sample with the ADC: clip to the two's-complement range and round to the LSB [V]."""
-    lsb = gauge.adc_lsb_v
-    half = 2 ** (gauge.adc_bits - 1)
-    code = np.minimum(
-        np.maximum(np.rint(np.asarray(voltage_v, dtype=float) / lsb), -half), half - 1
-    )
+    return _adc(np.asarray(voltage_v, dtype=float), gauge.adc_lsb_v, 2 ** (gauge.adc_bits - 1))
+
+
+def _adc(voltage: FloatArray, lsb: float, half: int) -> FloatArray:
+    """Core of :func:`adc_quantize` on a float array and precomputed constants."""
+    code = np.minimum(np.maximum(np.rint(voltage / lsb), -half), half - 1)
     return np.asarray(code * lsb)
 
 
