@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from flexlink_sim.node_support import LATCHED_QOS
 from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -42,12 +43,6 @@ _GT_QOS = QoSProfile(
     depth=1000,
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
-)
-_LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
@@ -133,7 +128,7 @@ class EpisodeClient(Node):
         self._collect = False
         self.setpoint: Setpoint | None = None
         self.faults: list[str] = []
-        self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, _LATCHED)
+        self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, LATCHED_QOS)
         self.collect = collect
         if collect:  # off for benchmarks: no extra 1 kHz subscriber on the graph
             self.create_subscription(

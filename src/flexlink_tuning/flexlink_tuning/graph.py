@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from flexlink_sim.node_support import LATCHED_QOS
 from numpy.typing import NDArray
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
@@ -61,12 +62,6 @@ _STREAM_QOS = QoSProfile(
     depth=5000,
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
-)
-_LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
@@ -170,7 +165,7 @@ class GraphEvaluator:
         node.create_subscription(
             PlantGroundTruth, f"{ns}/ground_truth", self._on_truth, _STREAM_QOS
         )
-        node.create_subscription(Setpoint, f"{ns}/setpoint", self._on_setpoint, _LATCHED_QOS)
+        node.create_subscription(Setpoint, f"{ns}/setpoint", self._on_setpoint, LATCHED_QOS)
         self._enc_topic = f"{ns}/encoder"
         self._last_enc = (0.0, math.nan)
 
