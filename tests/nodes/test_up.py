@@ -44,6 +44,7 @@ def test_flexlink_up_runs_a_lockstep_step_and_reports_metrics(tmp_path: Path) ->
     assert "episode: ok" in out
     assert "ticks 500, late ticks 0" in out
     assert "tip position p(L,t) [m]" in out and "hub angle theta [rad]" in out
+    assert "step metrics of the ground truth" in out
     assert "kp=17.9569" in proc.stderr
     assert not (tmp_path / "runs").exists()  # --no-record writes no run directory
 
@@ -62,3 +63,33 @@ def test_bad_input_is_named_and_exits_2(tmp_path: Path, args: list[str], named: 
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert named in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
+    tmp_path: Path,
+) -> None:
+    """A driver publishes no ground truth: --report still prints Table 4.1 from the bag."""
+    proc = _up(
+        tmp_path,
+        "--mode",
+        "lockstep",
+        "--plant",
+        "driver",
+        "--duration",
+        "1.0",
+        "--setpoint",
+        "0.5",
+        "--gains",
+        str(GA_GAINS),
+        "--runs-dir",
+        str(tmp_path / "runs"),
+        "--report",
+        "--quiet",
+        timeout=180.0,
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    out = proc.stdout
+    assert "ground-truth step metrics: none" in out
+    assert "measured (encoder + strain gauge, from the bag):" in out
+    assert "Settling time (2 %)" in out and "Fitness eq. 4.2" in out
+    assert list((tmp_path / "runs").glob("*/plot.png"))

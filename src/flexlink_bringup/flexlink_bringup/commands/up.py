@@ -199,6 +199,7 @@ def main(args: argparse.Namespace) -> int:
             recorded = args.record and "recorder" not in launcher.skipped
         # The children have stopped: the recorder has closed its bag.
         if recorded and args.report:
+            _bag_report(run_dir)
             _plot(run_dir, scenario)
         return code
     except _TerminatedError:
@@ -325,11 +326,35 @@ def _plot(run_dir: Path, scenario: str) -> None:
     print(f"  plot: {path}")
 
 
+def _bag_report(run_dir: Path) -> None:
+    """Print Table 4.1 and the eq. 4.2 fitness from what the bag measured (encoder + gauge).
+
+    These are the numbers a real arm gives (``flexlink report`` computes the same); the table
+    printed before them is from the simulated plant's ground truth, which a driver lacks.
+    """
+    try:
+        from flexlink_record.report import format_reports, report_bag  # noqa: PLC0415
+    except ImportError:
+        print("  measured metrics: skipped (flexlink_record.report is not installed)")
+        return
+    try:
+        table = format_reports([report_bag(run_dir / "bag")])
+    except (ValueError, OSError) as exc:
+        print(f"  measured metrics: not computed ({exc})")
+        return
+    print("  measured (encoder + strain gauge, from the bag):")
+    for line in table.splitlines():
+        print(f"    {line}")
+
+
 def _report(result: Any) -> None:
     try:
         from flexlink_tuning.metrics import step_metrics  # noqa: PLC0415
     except ImportError:
         print("  step metrics: skipped (flexlink_tuning.metrics is not installed)")
+        return
+    if result.tick.size == 0:
+        print("  ground-truth step metrics: none (this plant publishes no ground_truth)")
         return
     if result.tick.size < 10 or not math.isfinite(result.tip_target_m):
         print("  step metrics: skipped (too few ground-truth samples or no setpoint seen)")
@@ -338,7 +363,7 @@ def _report(result: Any) -> None:
         ("tip position p(L,t) [m]", result.tip_position_m, result.tip_target_m),
         ("hub angle theta [rad]", result.hub_angle_rad, result.setpoint_rad),
     ]
-    print("  step metrics (Table 4.1; 2 % band):")
+    print("  step metrics of the ground truth (Table 4.1; 2 % band):")
     print(
         f"    {'signal':26s} {'rise s':>8s} {'settle s':>9s} {'overshoot %':>12s} "
         f"{'final':>10s} {'target':>9s} {'ss error':>10s}"
