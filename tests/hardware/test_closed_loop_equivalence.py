@@ -33,11 +33,10 @@ FILES = (
     str(ROOT / "config" / "gains" / "thesis_ga.yaml"),
 )
 L_M = 0.22
-#: The amplifier's watchdog counts wall time (10 ms in config/graph.yaml); in lockstep on a loaded
-#: 2-core machine one slow tick trips it and the rest of the episode runs with zero drive, for the
-#: sim plant and the driver alike (reported to the nodes developer). Relaxed here: this test
-#: compares the plants, not the amplifier's watchdog.
-AMP_WATCHDOG_S = 2.0
+#: In lockstep the amplifier and controller run on the plant's /clock, as `flexlink up` and the
+#: launch file set them: the amplifier's 10 ms watchdog then counts simulated time, so a slow tick
+#: on a loaded machine cannot trip it.
+LOCKSTEP_CLOCK = {"use_sim_time": True}
 SETPOINT = 0.5
 
 
@@ -58,11 +57,17 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
         PlantProcess(
             "flexlink_sim",
             "amplifier",
-            {"watchdog_timeout_s": AMP_WATCHDOG_S},
+            LOCKSTEP_CLOCK,
             "amplifier",
             extra_args=FILES,
         ),
-        PlantProcess("flexlink_control", "controller", {}, "controller", extra_args=FILES),
+        PlantProcess(
+            "flexlink_control",
+            "controller",
+            {**LOCKSTEP_CLOCK, "strict_tick_order": True},
+            "controller",
+            extra_args=FILES,
+        ),
     ]
     for p in procs:
         p.start(tmp)
