@@ -8,6 +8,7 @@ fitness.png and gains.png. See docs/tuning.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -43,6 +44,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     parser.add_argument(
         "--settings", default="tuning", help="tuning settings YAML (default: config/tuning.yaml)"
+    )
+    parser.add_argument(
+        "--preset",
+        default=None,
+        help="physical preset (link1, link2 or a YAML path); default: the settings' episode.preset",
+    )
+    parser.add_argument(
+        "--model",
+        choices=["amm", "fem"],
+        default=None,
+        help="beam model of the batch episodes; default: the settings' episode.model",
     )
     parser.add_argument(
         "--executor",
@@ -85,6 +97,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run ``flexlink tune``; returns the exit code."""
     settings = load_tuning_settings(args.settings)
+    overrides = {k: v for k, v in (("preset", args.preset), ("model", args.model)) if v}
+    if overrides:
+        settings = dataclasses.replace(
+            settings, episode=dataclasses.replace(settings.episode, **overrides)
+        )
     kind = args.executor or ("dask" if args.scheduler else "inline")
     backend: Any
     close_backend = None
