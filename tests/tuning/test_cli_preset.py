@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -45,7 +46,9 @@ def _tune(out: Path, *extra: str) -> dict:
 
 
 @pytest.mark.parametrize(("preset", "model"), [("link1", "amm"), ("link2", "fem")])
-def test_preset_and_model_flags_reach_the_episodes(tmp_path: Path, preset: str, model: str) -> None:
+def test_preset_and_model_flags_reach_the_episodes(
+    tmp_path: Path, preset: str, model: Literal["amm", "fem"]
+) -> None:
     summary = _tune(tmp_path / "run", "--preset", preset, "--model", model)
     g = summary["best_gains"]
     gains = np.array([[g["kp"], g["kd"], g["kf"]]])
