@@ -189,7 +189,7 @@ def simulate_episode(
     controller.reset(np.asarray(encoder_counts(theta0, enc) * enc.resolution_rad, float), 0.0)
     want = _resolve_fields(fields)
     # the ground truth of a whole episode as (T, B, 5) when any of it is wanted; for the limit
-    # flags alone one (B, 5) product per tick and the flags of that tick
+    # flags alone one (B, 5) product per tick, its hub angle kept; flags after the loop
     want_truth = any(k in want for k in Plant.TRUTH_OUTPUTS)
     flags_only = not want_truth and bool(want & {"limit_low", "limit_high"})
 
@@ -206,6 +206,7 @@ def simulate_episode(
     n_truth = len(Plant.TRUTH_OUTPUTS)
     truth = np.zeros((T, B, n_truth) if want_truth else (0, B, n_truth))
     scratch = np.zeros((B, n_truth))
+    theta_true = np.zeros((T, B) if flags_only else (0, B))  # true hub angle, for the flags
     limit_low = buf("limit_low", np.bool_)
     limit_high = buf("limit_high", np.bool_)
     at_low, at_high = plant.at_low_limit, plant.at_high_limit
@@ -224,11 +225,7 @@ def simulate_episode(
         if want_truth:
             truth_out(x, out=truth[j])
         elif flags_only:
-            theta_true = truth_out(x, out=scratch)[:, 0]
-            if rec_lo:
-                limit_low[j] = at_low(theta_true)
-            if rec_hi:
-                limit_high[j] = at_high(theta_true)
+            theta_true[j] = truth_out(x, out=scratch)[:, 0]
         u = ctrl(theta_m, y, sp)
         d, sat = amp(u)
         if record_x:
@@ -251,10 +248,11 @@ def simulate_episode(
         k: np.ascontiguousarray(truth[:, :, i]) if k in want else np.zeros((0, B))
         for i, k in enumerate(Plant.TRUTH_OUTPUTS)
     }
-    if want_truth and rec_lo:
-        limit_low = at_low(truth[:, :, 0])
-    if want_truth and rec_hi:
-        limit_high = at_high(truth[:, :, 0])
+    theta_all = truth[:, :, 0] if want_truth else theta_true
+    if rec_lo:
+        limit_low = at_low(theta_all)
+    if rec_hi:
+        limit_high = at_high(theta_all)
     return EpisodeRecord(
         time_s=np.arange(T, dtype=np.float64) * plant.dt_s,
         setpoint_rad=sp,
