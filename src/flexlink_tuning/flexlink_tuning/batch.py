@@ -5,6 +5,10 @@ controller with a batch of ``N`` (one candidate per batch row) and runs the same
 simulator the tests compare with the node graph (``flexlink_control.episode.simulate_episode``),
 then scores the measured tip position ``L * encoder angle + strain-gauge deflection`` with
 :func:`~flexlink_tuning.scoring.score_episode`. No second implementation of physics or control.
+
+A population longer than ``chunk_size`` (default 1000) is simulated in chunks of that many
+rows; for the whole thesis GA budget handed over at once (5000 episodes) chunks of ~1000 are
+fastest on this machine (docs/performance.md). The fitness does not depend on the chunking.
 """
 
 from __future__ import annotations
