@@ -2,9 +2,10 @@
 
 Each tick j (docs/plant-interface.md, DESIGN.md "One tick"): latch the drive that answers tick
 j-1, sample the sensors from x_j, publish ``encoder``, ``strain_gauge``, ``joint_states``,
-``ground_truth`` (and ``/clock`` in lockstep) with tick j and one stamp, advance
-``x_{j+1} = step(x_j, d_{j-1})``. The physics is :class:`flexlink_sim.plant.Plant` (batch of 1),
-the same object the offline simulator and the batch tuner step; this file only maps messages.
+``ground_truth`` (those two only while subscribed; ``/clock`` in lockstep) with tick j and one
+stamp, advance ``x_{j+1} = step(x_j, d_{j-1})``. The physics is
+:class:`flexlink_sim.plant.Plant` (batch of 1), the same object the offline simulator and the batch
+tuner step; this file only maps messages.
 
 Modes
 -----
@@ -495,7 +496,7 @@ class PlantNode(Node):
             high,
         ) = sample
         stamp = _stamp(ns)
-        enc, sg, js, gt = self._m_enc, self._m_sg, self._m_js, self._m_gt
+        enc, sg = self._m_enc, self._m_sg
         enc.header.stamp = stamp
         enc.tick = j
         enc.counts = counts
@@ -504,21 +505,6 @@ class PlantNode(Node):
         sg.tick = j
         sg.bridge_voltage_v = bridge
         sg.tip_deflection_m = defl
-        js.header.stamp = stamp
-        js.position = [angle]
-        js.velocity = [rate]
-        gt.header.stamp = stamp
-        gt.tick = j
-        gt.hub_angle_rad = theta
-        gt.hub_rate_rad_s = rate
-        gt.coordinates = q
-        gt.coordinate_rates = qd
-        gt.tip_deflection_m = y_tip
-        gt.tip_position_m = p_tip
-        gt.armature_current_a = current
-        gt.hub_torque_nm = torque
-        gt.limit_low = low
-        gt.limit_high = high
         if self.pub_clock is not None:
             self._m_clock.clock = stamp
             self.pub_clock.publish(self._m_clock)
@@ -526,8 +512,30 @@ class PlantNode(Node):
             self.pub_time[j] = time.perf_counter()
         self.pub_encoder.publish(enc)
         self.pub_strain.publish(sg)
-        self.pub_joint.publish(js)
-        self.pub_truth.publish(gt)
+        # joint_states and ground_truth often have no subscriber (no recorder or viewer): their
+        # QoS is volatile, so a message nobody has matched can never be received; skip the fill
+        # and the serialization then (about 10 % of a composed lockstep tick).
+        if self.pub_joint.get_subscription_count():
+            js = self._m_js
+            js.header.stamp = stamp
+            js.position = [angle]
+            js.velocity = [rate]
+            self.pub_joint.publish(js)
+        if self.pub_truth.get_subscription_count():
+            gt = self._m_gt
+            gt.header.stamp = stamp
+            gt.tick = j
+            gt.hub_angle_rad = theta
+            gt.hub_rate_rad_s = rate
+            gt.coordinates = q
+            gt.coordinate_rates = qd
+            gt.tip_deflection_m = y_tip
+            gt.tip_position_m = p_tip
+            gt.armature_current_a = current
+            gt.hub_torque_nm = torque
+            gt.limit_low = low
+            gt.limit_high = high
+            self.pub_truth.publish(gt)
 
     def _advance(self, drive_value: float) -> None:
         self.x = self.plant.step(self.x, np.array([drive_value]))
