@@ -6,6 +6,7 @@ and records what the nodes answer.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -328,9 +329,12 @@ def test_hitting_a_limit_switch_holds_the_hub_at_the_stop_and_is_reported(tmp_pa
 def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None:
     """A drive left over from an earlier episode (a tick ahead of the plant) never acts.
 
-    The test plays the amplifier in realtime: 0 A for every tick, plus at tick 10 one drive of
-    2 A stamped with a tick far ahead. Were it taken as the newest drive, it would be latched for
-    the drive timeout and every later (correct) drive would look stale.
+    The test plays the amplifier in realtime: 0 A for every tick, except that on ten ticks from
+    tick 200 on (after the start-up, when a late first deadline can make the plant publish a burst
+    of ticks whose answers overflow its keep-last queue) it answers with a drive of 2 A stamped
+    with a tick far ahead (readings and drives are best effort: one alone may be lost). Were one
+    taken as the newest drive, it would be latched for the drive timeout and every later
+    (correct) drive would look stale.
     """
     graph = start_graph(tmp_path, nodes=("plant",), mode="realtime", wait=False)
     try:
@@ -339,10 +343,11 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
         probe.create_subscription(PlantGroundTruth, "ground_truth", truth, PROBE_QOS)
         pub = probe.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
 
+        foreign_sent = [0]
+
         def on_encoder(msg: EncoderReading) -> None:
-            d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
-            pub.publish(d)
-            if msg.tick == 10:
+            if msg.tick >= 200 and foreign_sent[0] < 10:  # in place of that tick's answer
+                foreign_sent[0] += 1
                 pub.publish(
                     MotorDrive(
                         tick=msg.tick + 100_000,
@@ -351,6 +356,9 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
                         enabled=True,
                     )
                 )
+                return
+            d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
+            pub.publish(d)
 
         probe.create_subscription(EncoderReading, "encoder", on_encoder, SENSOR_QOS)
         graph.spin_until(
@@ -367,6 +375,7 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
         angles = np.array([m.hub_angle_rad for m in truth.msgs()])
         assert angles.size > 0
         assert np.abs(angles).max() < 1e-9, "the foreign 2 A drive moved the hub"
-        assert result.stats["foreign_drives"] == 1
+        assert foreign_sent[0] == 10
+        assert 1 <= result.stats["foreign_drives"] <= 10, json.dumps(result.stats)
     finally:
         graph.close()
