@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import gc
 import json
-import signal
 import sys
 import threading
 import time
@@ -25,7 +24,12 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from flexlink_sim.node_support import ParamSpec, declare_parameters, validate_parameters
+from flexlink_sim.node_support import (
+    ParamSpec,
+    declare_parameters,
+    ros_session,
+    validate_parameters,
+)
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.client import Client
@@ -33,7 +37,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from flexlink_record.errors import BagError
 from flexlink_record.metadata import INFINITE_DURATION
@@ -303,16 +306,11 @@ class RecorderNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the recorder until Ctrl-C / SIGTERM; the bag is finalized on the way out."""
-    rclpy.init(
-        args=list(args) if args is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    stop = threading.Event()
+    with ros_session(args) as stop:
+        return _record(stop)
 
-    def _request_stop(signum: int, _frame: object) -> None:
-        stop.set()
 
-    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+def _record(stop: threading.Event) -> int:
     node: RecorderNode | None = None
     executor: Any = None
     code = 0
@@ -351,9 +349,6 @@ def main(args: Sequence[str] | None = None) -> int:
                 code = 1
         if executor is not None:
             executor.shutdown(timeout_sec=0.5)
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return code
 
 

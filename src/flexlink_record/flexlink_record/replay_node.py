@@ -11,22 +11,24 @@ recorded ``/clock`` is then not replayed.
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
 from collections.abc import Sequence
 from typing import Any
 
-import rclpy
-from flexlink_sim.node_support import ParamSpec, declare_parameters, validate_parameters
+from flexlink_sim.node_support import (
+    ParamSpec,
+    declare_parameters,
+    ros_session,
+    validate_parameters,
+)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from flexlink_record.errors import BagError
@@ -160,16 +162,11 @@ class ReplayNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Replay until the bag ends (or, with ``loop``, until Ctrl-C / SIGTERM)."""
-    rclpy.init(
-        args=list(args) if args is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    stop = threading.Event()
+    with ros_session(args) as stop:
+        return _replay(stop)
 
-    def _request_stop(signum: int, _frame: object) -> None:
-        stop.set()
 
-    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+def _replay(stop: threading.Event) -> int:
     node: ReplayNode | None = None
     executor = SingleThreadedExecutor()
     code = 0
@@ -196,9 +193,6 @@ def main(args: Sequence[str] | None = None) -> int:
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown(timeout_sec=0.5)
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return code
 
 

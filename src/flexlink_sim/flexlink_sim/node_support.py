@@ -15,7 +15,8 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +51,7 @@ __all__ = [
     "declare_parameters",
     "diagnostic_status",
     "percentiles_us",
+    "ros_session",
     "run_nodes",
     "validate_parameters",
 ]
@@ -226,6 +228,32 @@ def _make_executor(kind: str) -> Executor:
     return EventsExecutor()
 
 
+@contextmanager
+def ros_session(args: Sequence[str] | None = None) -> Iterator[threading.Event]:
+    """``rclpy.init`` with SIGINT/SIGTERM turned into a flag; shut down and restore on exit.
+
+    Yields the flag (a :class:`threading.Event`) that a spin loop checks, so that every node
+    process stops within one spin period even on executors that ignore signals. Shared by
+    :func:`run_nodes` and the nodes with a loop of their own (recorder, replay).
+    """
+    rclpy.init(
+        args=list(args) if args is not None else None,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    stop = threading.Event()
+
+    def _request_stop(signum: int, _frame: object) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     args: Sequence[str] | None = None,
@@ -249,16 +277,17 @@ def run_nodes(
     thread, and a node with ``bind_runtime(runtime)`` gets a :class:`NodeRuntime` so its blocking
     callbacks can spin the first executor themselves.
     """
-    rclpy.init(
-        args=list(args) if args is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    stop = threading.Event()
+    with ros_session(args) as stop:
+        return _run(factories, stop, spin_period_s, on_spin, executor_kind)
 
-    def _request_stop(signum: int, _frame: object) -> None:
-        stop.set()
 
-    previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+def _run(
+    factories: Sequence[Callable[[], Node]],
+    stop: threading.Event,
+    spin_period_s: float,
+    on_spin: Callable[[], None] | None,
+    executor_kind: str | None,
+) -> int:
     kind = executor_kind or os.environ.get("FLEXLINK_EXECUTOR", "events")
     executor = _make_executor(kind)
     side_executor = SingleThreadedExecutor()
@@ -301,7 +330,4 @@ def run_nodes(
             side.destroy_node()
         executor.shutdown(timeout_sec=0.5)
         side_executor.shutdown(timeout_sec=0.5)
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return code
