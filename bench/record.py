@@ -144,11 +144,12 @@ def live(duration_s: float, executor_kind: str, workdir: Path) -> dict[str, obje
     exe = Path(get_package_prefix("flexlink_record")) / "lib" / "flexlink_record" / "recorder"
     argv = [
         str(exe), "--ros-args", "-p", f"output_dir:={workdir}", "-p", "bag_name:=bag",
-        "-p", "discovery_period_s:=0.2", "-p", f"executor:={executor_kind}",
+        "-p", "discovery_period_s:=0.2",
         "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*', '/clock']",
     ]  # fmt: skip
     run = _publish_phase(argv, duration_s, workdir / "recorder.log")
-    # The floor, side by side: a raw subscriber whose callback does nothing, same executor.
+    # Side by side: a raw subscriber whose callback does nothing, one executor callback per
+    # message (what a recorder built on rclpy callbacks could not go below).
     floor_s = min(duration_s, 10.0)
     floor = _publish_phase(
         [sys.executable, __file__, "--null-subscriber", executor_kind], floor_s,
@@ -172,7 +173,7 @@ def live(duration_s: float, executor_kind: str, workdir: Path) -> dict[str, obje
         "lost_per_topic": lost,
         "missed_ticks_per_topic": missed,
         "zero_loss": all(v == 0 for v in lost.values()),
-        "recorder_executor": executor_kind,
+        "null_subscriber_executor": executor_kind,
         "recorder_cpu_pct_of_core": round(rec_cpu, 1),
         "null_raw_subscriber_cpu_pct_of_core": round(floor_cpu, 1),
         "recorder_to_null_subscriber_cpu_ratio": round(rec_cpu / floor_cpu, 2)
@@ -230,7 +231,10 @@ def offline(count: int, workdir: Path) -> dict[str, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="live part length [s]")
-    parser.add_argument("--executor", choices=("events", "single"), default="events")
+    parser.add_argument(
+        "--executor", choices=("events", "single"), default="events",
+        help="executor of the null (callback) subscriber measured beside the recorder",
+    )  # fmt: skip
     parser.add_argument("--offline-messages", type=int, default=200_000)
     parser.add_argument("--keep", action="store_true", help="keep the bag directory")
     parser.add_argument("--null-subscriber", metavar="EXECUTOR", help=argparse.SUPPRESS)

@@ -4,8 +4,16 @@
 
 Subscribes, with raw (serialized) subscriptions, to every topic that matches ``include`` and no
 ``exclude`` pattern, also to topics that appear later (a discovery timer), with the type from
-``get_topic_names_and_types`` and a QoS compatible with all publishers; the callback only hands
-the CDR bytes and a receive time to :class:`~flexlink_record.writer.BagWriter`. The run's metadata
+``get_topic_names_and_types`` and a QoS compatible with all publishers.
+
+The hot path has no executor: the recording subscriptions sit in a callback group that no
+executor runs (:class:`DrainedGroup`), and every ``drain_period_s`` the recorder's loop takes all
+waiting messages from each queue (``take_message``, CDR bytes plus the middleware's receive and
+source timestamps) and hands them to :class:`~flexlink_record.writer.BagWriter` in receive-time
+order. One executor wake-up per period instead of one per message: at 7 topics x 1 kHz this
+costs about a third of the CPU of the cheapest rclpy callback (bench/record.py). The queue depth
+(``queue_depth``) bounds how long a period may be. Discovery, parameter queries and chunk
+deadlines run on a ``SingleThreadedExecutor`` between drains. The run's metadata
 (``run_metadata_file`` from ``flexlink up``: preset, gains, model; software versions; the recorder's
 own parameters) goes into the MCAP Metadata record ``flexlink_run``, and the parameters of every
 node under ``parameter_namespace`` into ``flexlink_parameters``. Ctrl-C / SIGTERM finalize the bag.
@@ -18,7 +26,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -32,8 +40,14 @@ from flexlink_sim.node_support import (
 )
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.callback_groups import CallbackGroup
 from rclpy.client import Client
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+    TimeoutException,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -51,7 +65,7 @@ from flexlink_record.recording import (
 )
 from flexlink_record.writer import BagWriter, WriterOptions
 
-__all__ = ["RECORDER_PARAMS", "RecorderNode", "main", "qos_to_dict"]
+__all__ = ["RECORDER_PARAMS", "DrainedGroup", "RecorderNode", "main", "qos_to_dict"]
 
 #: The recorder's parameters (one declaration: node, docs and tests read it).
 RECORDER_PARAMS: tuple[ParamSpec, ...] = (
@@ -86,9 +100,14 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("parameter_namespace", "/flexlink",
               "Record the parameters of every node under this namespace; empty: none",
               read_only=True),
-    ParamSpec("executor", "events", "rclpy executor", choices=("events", "single"),
-              read_only=True),
+    ParamSpec("drain_period_s", 0.005,
+              "Take the waiting messages of every recording queue this often [s]",
+              0.0005, 0.1, read_only=True),
 )  # fmt: skip
+
+#: How often the housekeeping executor (the recorder's parameter services, replies to its
+#: parameter queries) gets a pass [s]; a SingleThreadedExecutor pass costs ~1 ms of CPU here.
+HOUSEKEEPING_PERIOD_S = 0.1
 
 _POLICY = {
     "reliable": ReliabilityPolicy.RELIABLE,
@@ -120,10 +139,34 @@ def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
     }
 
 
+def _never_called(_data: bytes) -> None:  # a DrainedGroup subscription's callback
+    raise AssertionError("a drained subscription was run by an executor")
+
+
 def _import_type(msgtype: str) -> Any:
     pkg, kind, name = msgtype.split("/")
     module = __import__(f"{pkg}.{kind}", fromlist=[name])
     return getattr(module, name)
+
+
+class DrainedGroup(CallbackGroup):
+    """A callback group that no executor runs: its subscriptions are drained by their owner.
+
+    Executors only wait on entities whose group ``can_execute`` them, so a subscription here
+    never wakes an executor; its messages wait in the middleware queue until taken.
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Never: no executor waits on or runs this group's entities."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Never (see :meth:`can_execute`)."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release."""
+        return None
 
 
 class RecorderNode(Node):
@@ -149,6 +192,12 @@ class RecorderNode(Node):
         self.writer = BagWriter(self.bag_path, options)
         self.failed: str | None = None
         self._subs: dict[str, Any] = {}
+        self._drained = DrainedGroup()
+        # (subscription handle, message type, channel id) of every recorded topic
+        self._queues: list[tuple[Any, Any, int]] = []
+        # messages taken in the last drain but received after it began: written next time, so
+        # the bag's log times never go backwards across drains
+        self._held: list[tuple[int, int, int, bytes]] = []
         self._param_clients: dict[str, tuple[Client, Client]] = {}
         self._param_done: set[str] = set()
         self._node_params: dict[str, dict[str, Any]] = {}
@@ -164,42 +213,68 @@ class RecorderNode(Node):
         for key, value in extra.items():
             run[str(key)] = value
         self.writer.add_run_metadata(run)
-        self._discover()
-        self.create_timer(p["discovery_period_s"], self._discover)
-        self.create_timer(min(0.1, p["chunk_duration_s"] / 2.0), self._tick)
+        self.discover()  # then every discovery_period_s from the recorder's loop (_record)
         self.get_logger().info(f"recording to {self.bag_path}")
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         return validate_parameters(RECORDER_PARAMS, params)
 
     # -- hot path --------------------------------------------------------------------------
-    def _make_callback(self, channel_id: int) -> Callable[[bytes], None]:
+    def drain(self) -> int:
+        """Take every waiting message of every recorded topic into the bag; return the count.
+
+        Messages are written in order of the middleware's receive time (``log_time``; the
+        source time is the ``publish_time``). Those received after this drain began are held
+        back to the next one, so log times are non-decreasing across the whole bag.
+        """
+        if self.failed is not None or self.writer.closed:
+            return 0
+        cutoff = time.time_ns()
+        batch = self._held
+        self._held = []
+        for handle, msg_type, channel_id in self._queues:
+            take = handle.take_message
+            while True:
+                taken = take(msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                received = info["received_timestamp"] or time.time_ns()
+                batch.append((received, channel_id, info["source_timestamp"] or received, data))
+        if not batch:
+            return 0
+        batch.sort()  # by receive time (the tuples' first field)
         write = self.writer.write
-        now = time.time_ns
+        written = 0
+        try:
+            for received, channel_id, source, data in batch:
+                if received > cutoff:
+                    self._held.append((received, channel_id, source, data))
+                    continue
+                write(channel_id, received, data, source)
+                written += 1
+            self.writer.tick()
+        except BagError as exc:
+            self._fail(str(exc))
+        return written
 
-        def _on_message(data: bytes) -> None:
-            try:
-                write(channel_id, now(), data)
-            except BagError as exc:
-                self._fail(str(exc))
-
-        return _on_message
+    def flush_held(self) -> None:
+        """Write the messages held back by the last drain (at shutdown)."""
+        held, self._held = self._held, []
+        try:
+            for received, channel_id, source, data in held:
+                self.writer.write(channel_id, received, data, source)
+        except BagError as exc:
+            self._fail(str(exc))
 
     def _fail(self, reason: str) -> None:
         if self.failed is None:
             self.failed = reason
             self.get_logger().error(f"recording stopped: {reason}")
 
-    def _tick(self) -> None:
-        if self.failed is not None:
-            return
-        try:
-            self.writer.tick()
-        except BagError as exc:
-            self._fail(str(exc))
-
     # -- discovery -------------------------------------------------------------------------
-    def _discover(self) -> None:
+    def discover(self) -> None:
+        """Subscribe to new matching topics; query the parameters of new nodes."""
         if self.failed is not None or self.writer.closed:
             return
         for topic, types in self.get_topic_names_and_types():
@@ -226,9 +301,11 @@ class RecorderNode(Node):
                 reliability=_POLICY[reliability],
                 durability=_POLICY[durability],
             )
-            self._subs[topic] = self.create_subscription(
-                msg_class, topic, self._make_callback(channel_id), qos, raw=True
+            sub = self.create_subscription(
+                msg_class, topic, _never_called, qos, callback_group=self._drained, raw=True
             )
+            self._subs[topic] = sub
+            self._queues.append((sub.handle, sub.msg_type, channel_id))
             self.get_logger().debug(f"recording {topic} [{msgtype}] {reliability}/{durability}")
         self._query_parameters()
 
@@ -285,6 +362,9 @@ class RecorderNode(Node):
         """Finalize the bag (idempotent); logs the per-topic counts."""
         if self.writer.closed:
             return
+        if self.failed is None:
+            self.drain()
+            self.flush_held()
         if self._node_params:
             self.writer.custom_data["flexlink_parameters"] = json.dumps(
                 self._node_params, sort_keys=True, default=str
@@ -310,29 +390,51 @@ def main(args: Sequence[str] | None = None) -> int:
         return _record(stop)
 
 
+def _run_ready_callbacks(executor: SingleThreadedExecutor, limit: int = 16) -> None:
+    """Run the callbacks that are ready now (at most ``limit``), without waiting."""
+    for _ in range(limit):
+        try:
+            handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (TimeoutException, ShutdownException):
+            return
+        handler()
+        error = handler.exception()
+        if error is not None:
+            raise error
+
+
 def _record(stop: threading.Event) -> int:
     node: RecorderNode | None = None
     executor: Any = None
     code = 0
     try:
         node = RecorderNode()
-        if node.params["executor"] == "events":
-            from rclpy.experimental import EventsExecutor  # noqa: PLC0415
-
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()  # housekeeping only; messages are drained
         executor.add_node(node)
         # The hot path allocates no reference cycles: keep the start-up objects out of the
-        # cyclic collector and make its passes rare, so no collection pauses the callbacks.
+        # cyclic collector and make its passes rare, so no collection pauses the drain.
         gc.freeze()
         gc.set_threshold(100_000, 50, 100)
-        spins = 0
-        while not stop.is_set() and node.failed is None:
-            executor.spin_once(timeout_sec=0.05)  # one event per call: one message, usually
-            spins += 1
-            if spins & 255 == 0 and not rclpy.ok():  # rclpy.ok() costs ~2 us: not per message
-                break
+        period = float(node.params["drain_period_s"])
+        next_drain = time.monotonic() + period
+        next_housekeeping = 0.0
+        discovery_period = float(node.params["discovery_period_s"])
+        next_discovery = time.monotonic() + discovery_period
+        while not stop.is_set() and node.failed is None and rclpy.ok():
+            now = time.monotonic()
+            if now >= next_discovery:
+                node.discover()
+                next_discovery = now + discovery_period
+            if now >= next_housekeeping:
+                _run_ready_callbacks(executor)
+                next_housekeeping = now + HOUSEKEEPING_PERIOD_S
+            delay = next_drain - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            node.drain()
+            next_drain += period
+            if next_drain < time.monotonic():  # fell behind (descheduled): no burst of drains
+                next_drain = time.monotonic() + period
         if node.failed is not None:
             code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
