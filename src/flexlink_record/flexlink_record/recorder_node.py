@@ -394,7 +394,7 @@ def _run_ready_callbacks(executor: SingleThreadedExecutor, limit: int = 16) -> N
     """Run the callbacks that are ready now (at most ``limit``), without waiting."""
     for _ in range(limit):
         try:
-            handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+            handler = executor.wait_for_ready_callbacks(timeout_sec=0.0)[0]
         except (TimeoutException, ShutdownException):
             return
         handler()
