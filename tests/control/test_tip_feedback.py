@@ -8,6 +8,8 @@ from typing import Literal
 import numpy as np
 import pytest
 from flexlink_control.tip_feedback import ControlError, TipFeedbackController, TipFeedbackGains
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def test_pure_p_on_known_signal() -> None:
@@ -112,3 +114,34 @@ def test_bad_inputs_raise_with_the_value() -> None:
         c.set_gains(TipFeedbackGains(1.0, math.nan, 1.0))
     with pytest.raises(ControlError, match="dt_s"):
         TipFeedbackController(TipFeedbackGains(1.0, 1.0, 1.0), dt_s=-1.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-3.0, 3.0),
+            st.floats(-0.05, 0.05),
+        ),
+        min_size=1,
+        max_size=40,
+    ),
+    st.floats(0.0, 50.0),
+    st.floats(-20.0, 20.0),
+)
+def test_one_arm_float_path_is_bit_identical_to_the_batch_path(
+    readings: list[tuple[float, float]], kd: float, kf: float
+) -> None:
+    """B = 1 runs on Python floats; its commands and filter states equal a batch's bit for bit."""
+    gains = TipFeedbackGains(17.9569, kd, kf)
+    one = TipFeedbackController(gains, dt_s=1e-3, derivative_cutoff_hz=50.0, batch=1)
+    many = TipFeedbackController(gains, dt_s=1e-3, derivative_cutoff_hz=50.0, batch=3)
+    one.reset(0.1, 0.0)
+    many.reset(0.1, 0.0)
+    for theta, y in readings:
+        u1 = one.step(np.array([theta]), np.array([y]), 0.5)
+        u3 = many.step(np.full(3, theta), np.full(3, y), 0.5)
+        assert u1.shape == (1,)
+        assert u1[0] == u3[0] or (np.isnan(u1[0]) and np.isnan(u3[0]))
+        assert one.hub_rate_rad_s[0] == many.hub_rate_rad_s[0]
+        assert one.tip_rate_m_s[0] == many.tip_rate_m_s[0]

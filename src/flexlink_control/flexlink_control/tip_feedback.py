@@ -232,6 +232,8 @@ class TipFeedbackController:
         return self._step_core(hub_angle_rad, tip_deflection_m, setpoint_rad)
 
     def _step_core(self, theta: FloatArray, y: FloatArray, sp: FloatArray) -> FloatArray:
+        if self.batch == 1:
+            return self._step_one(float(theta[0]), float(y[0]), float(sp.reshape(-1)[0]))
         b0, a1 = self._b0, self._a1
         # r_k = b0 (v_k - v_{k-1}) - a1 r_{k-1}
         self.hub_rate_rad_s *= -a1
@@ -245,3 +247,25 @@ class TipFeedbackController:
         # clip to +-lim (maximum/minimum: the values of np.clip, NaN kept, less overhead)
         np.maximum(u, -self.output_limit_v, out=u)
         return np.minimum(u, self.output_limit_v, out=u)
+
+    def _step_one(self, theta: float, y: float, sp: float) -> FloatArray:
+        """Run :meth:`_step_core` for B = 1 on Python floats (the controller node's hot path).
+
+        The same IEEE operations in the same order, so the results are bit-identical, without
+        the per-call cost of numpy on 1-element arrays.
+        """
+        b0, minus_a1 = self._b0, -self._a1
+        rate = float(self.hub_rate_rad_s[0]) * minus_a1 + b0 * (theta - float(self._prev_theta[0]))
+        tip_rate = float(self.tip_rate_m_s[0]) * minus_a1 + b0 * (y - float(self._prev_y[0]))
+        self.hub_rate_rad_s[0] = rate
+        self.tip_rate_m_s[0] = tip_rate
+        self._prev_theta[0] = theta
+        self._prev_y[0] = y
+        u = float(self._neg_kp[0]) * (theta - sp) - float(self._kd[0]) * rate
+        u -= float(self._kf[0]) * tip_rate
+        lim = self.output_limit_v
+        if u < -lim:  # a NaN compares false both ways and is kept, as np.maximum/minimum do
+            u = -lim
+        elif u > lim:
+            u = lim
+        return np.array([u])
