@@ -241,13 +241,16 @@ class AmplifierNode(Node):
             return
         self.watchdog.feed(self._now_s())
         self.armed = True
-        out = self.amp.apply(np.array([u]), True)
-        saturated = bool(out.saturated[0])
+        # u is finite and within the limit (checked above): the library's lean path
+        value, sat = self.amp.drive_of(np.array([u]))
+        saturated = bool(sat[0])
         if saturated:
             self.counters["saturated"] += 1
-        drive = self._publish(
-            tick, msg.header.stamp, float(out.current_a[0]), float(out.voltage_v[0]), saturated, ""
-        )
+        current, voltage = (
+            (float(value[0]), 0.0) if self.mode_code == MotorDrive.MODE_CURRENT
+            else (0.0, float(value[0]))
+        )  # fmt: skip
+        drive = self._publish(tick, msg.header.stamp, current, voltage, saturated, "")
         self.answers[key] = drive
         if len(self.answers) > 8:
             self.answers.popitem(last=False)

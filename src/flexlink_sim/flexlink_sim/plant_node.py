@@ -435,26 +435,20 @@ class PlantNode(Node):
         """Sample the sensors from x_j and publish tick j's messages (cached for resends)."""
         ns = self._now_ns_for_tick(j)
         self.last_stamp_ns = ns
-        sensed = self.plant.sense(self.x)
-        truth = self.plant.truth(self.x)
-        low = bool(truth.limit_low[0])
-        high = bool(truth.limit_high[0])
+        x = self.x  # plant.step returns a new array: x_j stays as it is for a resend
+        sensed = self.plant.sense(x)
+        hub = self.plant.truth_outputs(x)[0]  # theta, theta_dot, ... (one product)
+        theta = hub[0]
+        low = bool(self.plant.at_low_limit(theta))
+        high = bool(self.plant.at_high_limit(theta))
         sample = (
             ns,
             int(sensed.encoder_counts[0]),
             float(sensed.encoder_angle_rad[0]),
             float(sensed.bridge_voltage_v[0]),
             float(sensed.tip_deflection_m[0]),
-            float(truth.hub_angle_rad[0]),
-            float(truth.hub_rate_rad_s[0]),
-            truth.coordinates[0].tolist(),
-            truth.coordinate_rates[0].tolist(),
-            float(truth.tip_deflection_m[0]),
-            float(truth.tip_position_m[0]),
-            float(truth.armature_current_a[0]),
-            float(truth.hub_torque_nm[0]),
-            low,
-            high,
+            float(hub[1]),
+            x,
         )
         if low or high:
             self.counters["limit_ticks"] += 1
@@ -463,7 +457,7 @@ class PlantNode(Node):
                 side = "low" if low else "high"
                 self.get_logger().warning(
                     f"limit switch {side} hit at tick {j}: hub held at the hard stop "
-                    f"({sample[5]:.4f} rad)"
+                    f"({float(theta):.4f} rad)"
                 )
         self.limit_state = (low, high)
         if self.mode == "lockstep":
@@ -478,23 +472,7 @@ class PlantNode(Node):
 
     def _publish(self, j: int, sample: tuple[Any, ...], resend: bool = False) -> None:
         """Fill the node's reusable messages with tick j's ``sample`` and publish them."""
-        (
-            ns,
-            counts,
-            angle,
-            bridge,
-            defl,
-            theta,
-            rate,
-            q,
-            qd,
-            y_tip,
-            p_tip,
-            current,
-            torque,
-            low,
-            high,
-        ) = sample
+        ns, counts, angle, bridge, defl, rate, x = sample
         stamp = _stamp(ns)
         enc, sg = self._m_enc, self._m_sg
         enc.header.stamp = stamp
@@ -513,8 +491,8 @@ class PlantNode(Node):
         self.pub_encoder.publish(enc)
         self.pub_strain.publish(sg)
         # joint_states and ground_truth often have no subscriber (no recorder or viewer): their
-        # QoS is volatile, so a message nobody has matched can never be received; skip the fill
-        # and the serialization then (about 10 % of a composed lockstep tick).
+        # QoS is volatile, so a message nobody has matched can never be received; skip the
+        # ground truth, the fill and the serialization then (about 10 % of a composed tick).
         if self.pub_joint.get_subscription_count():
             js = self._m_js
             js.header.stamp = stamp
@@ -522,19 +500,20 @@ class PlantNode(Node):
             js.velocity = [rate]
             self.pub_joint.publish(js)
         if self.pub_truth.get_subscription_count():
+            truth = self.plant.truth(x)
             gt = self._m_gt
             gt.header.stamp = stamp
             gt.tick = j
-            gt.hub_angle_rad = theta
-            gt.hub_rate_rad_s = rate
-            gt.coordinates = q
-            gt.coordinate_rates = qd
-            gt.tip_deflection_m = y_tip
-            gt.tip_position_m = p_tip
-            gt.armature_current_a = current
-            gt.hub_torque_nm = torque
-            gt.limit_low = low
-            gt.limit_high = high
+            gt.hub_angle_rad = float(truth.hub_angle_rad[0])
+            gt.hub_rate_rad_s = float(truth.hub_rate_rad_s[0])
+            gt.coordinates = truth.coordinates[0].tolist()
+            gt.coordinate_rates = truth.coordinate_rates[0].tolist()
+            gt.tip_deflection_m = float(truth.tip_deflection_m[0])
+            gt.tip_position_m = float(truth.tip_position_m[0])
+            gt.armature_current_a = float(truth.armature_current_a[0])
+            gt.hub_torque_nm = float(truth.hub_torque_nm[0])
+            gt.limit_low = bool(truth.limit_low[0])
+            gt.limit_high = bool(truth.limit_high[0])
             self.pub_truth.publish(gt)
 
     def _advance(self, drive_value: float) -> None:
