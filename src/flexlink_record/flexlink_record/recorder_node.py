@@ -100,7 +100,7 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("parameter_namespace", "/flexlink",
               "Record the parameters of every node under this namespace; empty: none",
               read_only=True),
-    ParamSpec("drain_period_s", 0.005,
+    ParamSpec("drain_period_s", 0.02,
               "Take the waiting messages of every recording queue this often [s]",
               0.0005, 0.1, read_only=True),
 )  # fmt: skip
