@@ -86,6 +86,7 @@ def test_flexlink_up_bag_report_equals_the_offline_record(
     try:
         client.wait_for_graph(executor, timeout_s=120.0)
         topics = [f"/flexlink/{t}" for t in ("encoder", "strain_gauge", "ground_truth", "setpoint")]
+        topics += ["/flexlink/joint_states", "/clock"]
         deadline = time.monotonic() + 60.0
         while not _recorder_subscribed(client, topics) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
@@ -108,6 +109,9 @@ def test_flexlink_up_bag_report_equals_the_offline_record(
     for topic in ("/flexlink/encoder", "/flexlink/strain_gauge", "/flexlink/ground_truth"):
         assert info[topic].missed_ticks == 0 and info[topic].episodes == 1, info[topic]
         assert info[topic].count - info[topic].duplicate_ticks == ticks
+    # no tick field: one message per tick and one per resend of a tick
+    assert info["/clock"].count >= ticks, info["/clock"]
+    assert info["/flexlink/joint_states"].count >= ticks, info["/flexlink/joint_states"]
     # Every message decodes with rosbags (types from the bag's own definitions) and mcap_ros2.
     store = get_typestore(Stores.ROS2_JAZZY)
     with RosbagsReader(bag) as rosbag:

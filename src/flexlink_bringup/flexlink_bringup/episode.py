@@ -116,6 +116,7 @@ class EpisodeClient(Node):
                 "motor_voltage",
                 "motor_drive",
                 "ground_truth",
+                "joint_states",
                 "setpoint",
             )
         }
@@ -193,10 +194,16 @@ class EpisodeClient(Node):
             if need_truth and self.count_publishers(self.topic["ground_truth"]) < 1:
                 missing.append(f"a publisher of {self.topic['ground_truth']}")
             if need_recorder:
-                recorded = [topic for topic, _, _ in ends]
-                recorded += ["ground_truth"] if need_truth else []
-                for topic in recorded:
-                    name = self.topic[topic]
+                recorded = [self.topic[topic] for topic, _, _ in ends]
+                recorded += [self.topic["ground_truth"]] if need_truth else []
+                # published from tick 0 too: joint_states, and /clock in lockstep (a topic
+                # nobody publishes yet cannot be subscribed by the recorder: not waited for)
+                recorded += [
+                    name
+                    for name in (self.topic["joint_states"], "/clock")
+                    if self.count_publishers(name) > 0
+                ]
+                for name in recorded:
                     subscribers = self.get_subscriptions_info_by_topic(name)
                     if not any(info.node_name == "recorder" for info in subscribers):
                         missing.append(f"the recorder's subscription of {name}")
