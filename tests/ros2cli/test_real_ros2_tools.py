@@ -116,3 +116,27 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     assert "Double value is: 17.9569" in out
     assert "Setting parameter failed" in out
     assert "Set parameter successful" in out and "Double value is: 12.5" in out
+
+
+def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:
+    """`pymcap-cli doctor` (the MCAP spec checker of the checking tool) finds no error."""
+    doctor = VERIFY_ROOT / "mcapcli-venv" / "bin" / "pymcap-cli"
+    if not doctor.is_file():
+        pytest.skip(f"pymcap-cli not found at {doctor}")
+    from flexlink_record.writer import BagWriter  # noqa: PLC0415
+    from rclpy.serialization import serialize_message  # noqa: PLC0415
+    from std_msgs.msg import String  # noqa: PLC0415
+
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_run_metadata({"scenario": "doctor"})
+        cid = bag.add_topic("/chatter", "std_msgs/msg/String")
+        for j in range(2000):
+            data = serialize_message(String(data=f"m{j}"))
+            bag.write(cid, 1_700_000_000_000_000_000 + j * 1_000_000, data)
+    out = subprocess.run(
+        [str(doctor), "doctor", str(tmp_path / "bag" / "bag_0.mcap")],
+        capture_output=True, text=True, timeout=120, env={**os.environ, "COLUMNS": "200"},
+        check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert " 0 errors" in out.stdout, out.stdout

@@ -28,7 +28,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from flexlink_record.errors import BagExistsError, BagWriteError
 from flexlink_record.metadata import (
@@ -200,6 +200,9 @@ class BagWriter:
             self._stream,
             chunk_size=self.options.chunk_size_bytes,
             compression=_COMPRESSION[self.options.compression],
+            # no attachments are written: without this the mcap library writes a summary offset
+            # to an empty AttachmentIndex group, which `pymcap-cli doctor` reports as an error
+            index_types=IndexType.ALL & ~IndexType.ATTACHMENT,
         )
         self._guard(lambda: writer.start(profile="ros2", library=_library()))
         self._writer = writer
