@@ -139,4 +139,5 @@ def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:
         check=False,
     )  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr
-    assert " 0 errors" in out.stdout, out.stdout
+    summary = out.stdout.strip().splitlines()[-1]
+    assert "passed MCAP doctor checks" in summary or " 0 errors" in summary, out.stdout
