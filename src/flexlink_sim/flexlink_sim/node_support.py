@@ -10,7 +10,6 @@ and refused with a reason.
 
 from __future__ import annotations
 
-import gc
 import math
 import os
 import signal
@@ -308,11 +307,6 @@ def _run(
             bind = getattr(node, "bind_runtime", None)
             if bind is not None:
                 bind(runtime)
-        # Everything built so far (modules, nodes, models) lives until shutdown: move it out of
-        # the cyclic collector's reach, so that its full passes, which would otherwise walk all
-        # of it, stay short (a 1 kHz loop cannot afford a pause of milliseconds).
-        gc.collect()
-        gc.freeze()
         period = spin_period_s / 2 if side_nodes else spin_period_s
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=period)
