@@ -413,6 +413,7 @@ def graph_run(
         "late_ticks": result.late_ticks,
         "overrun_ticks": s.get("overrun_ticks"),
         "resends": s.get("resends"),
+        "plant_scheduling": s.get("scheduling"),
         "cpu_pct_per_process": cpu,
         "cpu_pct_total": float(sum(cpu.values())),
         **({"bridge_messages_to_client": bridged} if bridge else {}),

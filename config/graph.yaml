@@ -16,6 +16,7 @@
     mode: realtime             # realtime | lockstep (flexlink up --mode)
     noise_seed: 0              # seeded strain-gauge noise; -1 = noise-free sensors
     spin_margin_s: 0.00025
+    thread_priority: 50        # SCHED_FIFO of the realtime tick loop (as ros2_control); 0: off
     start_delay_s: 0.005
     drive_timeout_s: 0.05
     setpoint_settle_s: 0.05

@@ -6,10 +6,12 @@ implementation, see conftest.IMPLEMENTATIONS) with this process playing the ampl
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
+from flexlink_sim.node_support import fifo_permitted
 from plant_harness import PlantProcess, Probe, stamp_ns
 
 pytestmark = pytest.mark.graph
@@ -32,6 +34,9 @@ def test_rates_stamps_units_and_frames(plant: tuple[PlantProcess, Probe]) -> Non
     assert reset.success, reset.message
     assert run.success, run.message
     assert run.ticks == 500
+    # the tick loop ran SCHED_FIFO 50 (the default thread_priority) where this user may
+    stats = json.loads(run.message)
+    assert stats["scheduling"] == ("SCHED_FIFO 50" if fifo_permitted() else "normal"), stats
     ticks, _ = _angles(rec)
     # one reading per tick, ticks 0..499, none twice (best effort may lose a few under load)
     assert ticks.min() >= 0 and ticks.max() <= 499

@@ -50,9 +50,11 @@ __all__ = [
     "ParamSpec",
     "declare_parameters",
     "diagnostic_status",
+    "fifo_permitted",
     "percentiles_us",
     "ros_session",
     "run_nodes",
+    "set_thread_priority",
     "validate_parameters",
 ]
 
@@ -182,6 +184,48 @@ def diagnostic_status(
         hardware_id=hardware_id,
         values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
     )
+
+
+def set_thread_priority(priority: int) -> str | None:
+    """Schedule the calling thread SCHED_FIFO at ``priority`` (1-99), or normally for 0.
+
+    The real-time set-up of ros2_control's controller manager (``thread_priority``, 50 by
+    default): a FIFO thread is woken at its deadline even while the other nodes of the graph keep
+    both cores busy. Needs CAP_SYS_NICE or an rtprio limit (``ulimit -r``, limits.conf); without
+    them the thread stays as it was.
+
+    Returns
+    -------
+    str or None
+        None when applied, else why not (for the caller to log, then carry on).
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        return "this platform has no sched_setscheduler"
+    try:
+        if priority <= 0:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        else:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+    except (PermissionError, OSError) as exc:
+        return (
+            f"cannot set SCHED_FIFO priority {priority} ({exc.strerror}): needs CAP_SYS_NICE or "
+            "an rtprio limit (ulimit -r); running with normal scheduling"
+        )
+    return None
+
+
+def fifo_permitted() -> bool:
+    """Whether this process may run a thread SCHED_FIFO (tried on a short-lived thread)."""
+    refused: list[str | None] = []
+
+    def probe() -> None:
+        refused.append(set_thread_priority(1))
+        set_thread_priority(0)
+
+    thread = threading.Thread(target=probe, name="fifo_probe")
+    thread.start()
+    thread.join()
+    return refused[0] is None
 
 
 def percentiles_us(samples_s: Sequence[float] | np.ndarray) -> dict[str, float]:

@@ -61,6 +61,7 @@ from flexlink_sim.node_support import (
     diagnostic_status,
     percentiles_us,
     run_nodes,
+    set_thread_priority,
     validate_parameters,
 )
 
@@ -107,6 +108,14 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
         "realtime: stop sleeping this long before a deadline and busy-wait the rest [s]",
         low=0.0,
         high=0.01,
+    ),
+    ParamSpec(
+        "thread_priority",
+        50,
+        "realtime: SCHED_FIFO priority of the tick loop's thread during an episode (0: normal "
+        "scheduling); without CAP_SYS_NICE or an rtprio limit a warning and normal scheduling",
+        low=0,
+        high=99,
     ),
     ParamSpec(
         "start_delay_s",
@@ -260,6 +269,7 @@ class PlantNode(Node):
         }
         self.limit_state = (False, False)
         self.last_stats: dict[str, Any] = {}
+        self.scheduling = "normal"  # of the last realtime episode's tick loop
         self._resend_cache: dict[int, tuple[Any, ...]] = {}
         # One message object per topic, refilled every tick (cheaper than building new ones).
         self._m_enc = EncoderReading(counts_per_rev=int(self.params.encoder.counts_per_rev))
@@ -565,7 +575,17 @@ class PlantNode(Node):
             if self.mode == "lockstep":
                 ticks, reason = self._lockstep(rt, n_ticks)
             else:
-                ticks, reason = self._realtime(rt, n_ticks)
+                priority = int(self.values["thread_priority"])
+                refused = set_thread_priority(priority) if priority > 0 else None
+                if refused is not None:
+                    self.get_logger().warning(refused, once=True)
+                try:
+                    ticks, reason = self._realtime(rt, n_ticks)
+                finally:
+                    if priority > 0 and refused is None:
+                        set_thread_priority(0)  # between episodes: an ordinary thread again
+                fifo = priority > 0 and refused is None
+                self.scheduling = f"SCHED_FIFO {priority}" if fifo else "normal"
         finally:
             self.running = False
         wall = time.perf_counter() - t_start
@@ -579,6 +599,7 @@ class PlantNode(Node):
             "ticks": ticks,
             "wall_time_s": wall,
             "speed_x_realtime": (ticks * self.dt_s / wall) if wall > 0 else math.nan,
+            "scheduling": self.scheduling if self.mode == "realtime" else "normal",
         }
         for key in (
             "late_ticks",

@@ -1,0 +1,39 @@
+"""SCHED_FIFO for the realtime tick loop: applied and undone on the calling thread only."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+from flexlink_sim.node_support import fifo_permitted, set_thread_priority
+
+pytestmark = pytest.mark.skipif(
+    not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler on this platform"
+)
+
+
+def test_fifo_permitted_leaves_this_thread_alone() -> None:
+    assert isinstance(fifo_permitted(), bool)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_priority_is_set_on_the_calling_thread_and_reset_by_zero() -> None:
+    seen: dict[str, object] = {}
+
+    def worker() -> None:
+        seen["refused"] = set_thread_priority(30)
+        seen["during"] = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        seen["reset"] = set_thread_priority(0)
+        seen["after"] = os.sched_getscheduler(0)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER  # this thread was never touched
+    assert seen["reset"] is None and seen["after"] == os.SCHED_OTHER
+    if seen["refused"] is None:
+        assert seen["during"] == (os.SCHED_FIFO, 30)
+    else:  # an unprivileged user: a reason that names the fix, and nothing changed
+        assert "CAP_SYS_NICE" in str(seen["refused"]) and "ulimit -r" in str(seen["refused"])
+        assert seen["during"][0] == os.SCHED_OTHER  # type: ignore[index]
