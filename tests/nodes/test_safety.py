@@ -99,7 +99,8 @@ def test_killing_the_controller_drops_the_drive_to_zero_within_the_watchdog_time
 
         # Zero drive within the 10 ms timeout, measured on the amplifier's side: the fault drive
         # is stamped with the trip time, a good drive with its tick's sample time (both wall
-        # clock in realtime); allowed: one 2 ms check period, the command's transit and the
+        # clock in realtime); allowed: 2 ms (the check comes one timeout after the newest
+        # command, reset on the amplifier's clock), the command's transit and the
         # scheduling slack of a loaded 2-core machine.
         def ns(m: MotorDrive) -> int:
             return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)

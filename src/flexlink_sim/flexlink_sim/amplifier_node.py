@@ -15,7 +15,9 @@ Safety, in this order (docs/graph.md):
 
 The watchdog (:class:`flexlink_sim.amplifier.Watchdog`) is fed by every good command on the node
 clock (sim time under ``use_sim_time``, so a paused lockstep graph never trips it) and checked by
-a steady wall-clock timer every ``watchdog_timeout_s / 5``. When commands stop for longer than
+a steady wall-clock timer of period ``watchdog_timeout_s`` that every good command resets: the
+check comes one timeout after the newest command (no polling while commands flow; every
+timeout while they do not). When commands stop for longer than
 ``watchdog_timeout_s`` (default 10 ms) after the first command since enabling, the output drops
 to zero, a fault drive is published and the fault latches.
 """
@@ -143,7 +145,7 @@ class AmplifierNode(Node):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wd_timer = self.create_timer(
-            float(v["watchdog_timeout_s"]) / 5.0, self._check_watchdog, clock=self._steady
+            float(v["watchdog_timeout_s"]), self._check_watchdog, clock=self._steady
         )
         self.create_timer(
             float(v["diagnostics_period_s"]), self._publish_diagnostics, clock=self._steady
@@ -165,7 +167,7 @@ class AmplifierNode(Node):
                 self._wd_timer.cancel()
                 self.destroy_timer(self._wd_timer)
                 self._wd_timer = self.create_timer(
-                    float(p.value) / 5.0, self._check_watchdog, clock=self._steady
+                    float(p.value), self._check_watchdog, clock=self._steady
                 )
             elif p.name == "command_limit_v":
                 self.command_limit_v = float(p.value)
@@ -240,6 +242,7 @@ class AmplifierNode(Node):
             )
             return
         self.watchdog.feed(self._now_s())
+        self._wd_timer.reset()  # the check comes one timeout after the newest command
         self.armed = True
         # u is finite and within the limit (checked above): the library's lean path
         value, sat = self.amp.drive_of(np.array([u]))
