@@ -6,7 +6,7 @@ import os
 import threading
 
 import pytest
-from flexlink_sim.node_support import fifo_permitted, set_thread_priority
+from flexlink_sim.node_support import fifo_permitted, fifo_scheduling, set_thread_priority
 
 pytestmark = pytest.mark.skipif(
     not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler on this platform"
@@ -37,3 +37,26 @@ def test_priority_is_set_on_the_calling_thread_and_reset_by_zero() -> None:
     else:  # an unprivileged user: a reason that names the fix, and nothing changed
         assert "CAP_SYS_NICE" in str(seen["refused"]) and "ulimit -r" in str(seen["refused"])
         assert seen["during"][0] == os.SCHED_OTHER  # type: ignore[index]
+
+
+def test_fifo_scheduling_restores_what_the_thread_had() -> None:
+    if not fifo_permitted():
+        pytest.skip("this user may not use SCHED_FIFO")
+    seen: dict[str, object] = {}
+
+    def worker() -> None:
+        set_thread_priority(7)  # e.g. started under chrt by the user
+        with fifo_scheduling(50) as refused:
+            seen["refused"] = refused
+            seen["inside"] = os.sched_getparam(0).sched_priority
+        seen["after"] = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+        with fifo_scheduling(0) as refused:
+            seen["zero"] = (refused, os.sched_getparam(0).sched_priority)
+        set_thread_priority(0)
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen["refused"] is None and seen["inside"] == 50
+    assert seen["after"] == (os.SCHED_FIFO, 7)
+    assert seen["zero"] == (None, 7)  # 0: the thread is left as it is

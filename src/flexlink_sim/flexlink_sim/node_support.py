@@ -51,6 +51,7 @@ __all__ = [
     "declare_parameters",
     "diagnostic_status",
     "fifo_permitted",
+    "fifo_scheduling",
     "percentiles_us",
     "ros_session",
     "run_nodes",
@@ -212,6 +213,26 @@ def set_thread_priority(priority: int) -> str | None:
             "an rtprio limit (ulimit -r); running with normal scheduling"
         )
     return None
+
+
+@contextmanager
+def fifo_scheduling(priority: int) -> Iterator[str | None]:
+    """Run the block with the calling thread SCHED_FIFO at ``priority``; then restore it.
+
+    ``priority`` 0 leaves the thread as it is. Yields None when the priority is in effect (or 0
+    was asked), else why it could not be set (see :func:`set_thread_priority`). On the way out
+    the thread gets back the policy and priority it had before.
+    """
+    if priority <= 0 or not hasattr(os, "sched_getscheduler"):
+        yield None if priority <= 0 else "this platform has no sched_setscheduler"
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    refused = set_thread_priority(priority)
+    try:
+        yield refused
+    finally:
+        if refused is None:
+            os.sched_setscheduler(0, policy, param)
 
 
 def fifo_permitted() -> bool:

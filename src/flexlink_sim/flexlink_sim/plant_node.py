@@ -59,9 +59,9 @@ from flexlink_sim.node_support import (
     ParamSpec,
     declare_parameters,
     diagnostic_status,
+    fifo_scheduling,
     percentiles_us,
     run_nodes,
-    set_thread_priority,
     validate_parameters,
 )
 
@@ -112,8 +112,8 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "thread_priority",
         50,
-        "realtime: SCHED_FIFO priority of the tick loop's thread during an episode (0: normal "
-        "scheduling); without CAP_SYS_NICE or an rtprio limit a warning and normal scheduling",
+        "realtime: SCHED_FIFO priority of the tick loop's thread during an episode (0: left as "
+        "it is); without CAP_SYS_NICE or an rtprio limit a warning and no change",
         low=0,
         high=99,
     ),
@@ -576,14 +576,10 @@ class PlantNode(Node):
                 ticks, reason = self._lockstep(rt, n_ticks)
             else:
                 priority = int(self.values["thread_priority"])
-                refused = set_thread_priority(priority) if priority > 0 else None
-                if refused is not None:
-                    self.get_logger().warning(refused, once=True)
-                try:
+                with fifo_scheduling(priority) as refused:
+                    if refused is not None:
+                        self.get_logger().warning(refused, once=True)
                     ticks, reason = self._realtime(rt, n_ticks)
-                finally:
-                    if priority > 0 and refused is None:
-                        set_thread_priority(0)  # between episodes: an ordinary thread again
                 fifo = priority > 0 and refused is None
                 self.scheduling = f"SCHED_FIFO {priority}" if fifo else "normal"
         finally:
