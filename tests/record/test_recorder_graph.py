@@ -136,12 +136,39 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     with BagReader(result.output) as reader:
         ticks = [read_tick(m.data)[0] for m in reader.messages([f"{NS}/encoder"])]
     assert ticks == list(range(len(ticks))), "a contiguous prefix, in order"
-    # Bound: a chunk is closed once its oldest message is chunk_duration_s old (checked every
-    # 64 messages and by a 0.1 s timer); a SIGKILL keeps what was written (page cache).
+    # Bound: a chunk is closed once its oldest message is chunk_duration_s old (checked after
+    # every drain, 20 ms); a SIGKILL keeps what was written (page cache).
     bound_s = chunk_s + 0.2
     must_have = sum(1 for t in sent if t < t_kill - bound_s)
     assert len(ticks) >= must_have, (len(ticks), must_have)
     assert must_have > 1000
+
+
+def test_sigkill_after_the_messages_stopped_keeps_every_message(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    """The open chunk also ages while nothing comes: it is closed without a further message."""
+    chunk_s = 0.2
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
+        "-p", f"chunk_duration_s:={chunk_s}", "-p", "parameter_namespace:=''",
+        "-p", f"include:=['{NS}/*']",
+    )  # fmt: skip
+    node = Node("quiet_then_kill", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(node)
+    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+    assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
+    _deadline_publish(300, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
+    time.sleep(chunk_s + 0.5)  # nothing published: the chunk must still be closed by its age
+    assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL
+    executor.remove_node(node)
+    node.destroy_node()
+    result = recover_bag(tmp_path / "bag")
+    with BagReader(result.output) as reader:
+        ticks = [read_tick(m.data)[0] for m in reader.messages([f"{NS}/encoder"])]
+    assert ticks == list(range(300))
 
 
 def test_recorder_refuses_an_unwritable_output_dir_at_start(start_node: object) -> None:

@@ -241,19 +241,19 @@ class RecorderNode(Node):
                 data, info = taken
                 received = info["received_timestamp"] or time.time_ns()
                 batch.append((received, channel_id, info["source_timestamp"] or received, data))
-        if not batch:
-            return 0
         batch.sort()  # by receive time (the tuples' first field)
         write = self.writer.write
+        held = self._held
         written = 0
         try:
-            for received, channel_id, source, data in batch:
+            for item in batch:
+                received, channel_id, source, data = item
                 if received > cutoff:
-                    self._held.append((received, channel_id, source, data))
+                    held.append(item)
                     continue
                 write(channel_id, received, data, source)
                 written += 1
-            self.writer.tick()
+            self.writer.tick()  # also when nothing came: the open chunk still ages
         except BagError as exc:
             self._fail(str(exc))
         return written
