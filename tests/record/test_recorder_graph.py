@@ -111,10 +111,18 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     assert (bag / "metadata.yaml").exists()
 
 
-def test_sigkill_then_recover_loses_at_most_the_last_chunk(
-    tmp_path: Path, rclpy_context: object, start_node: object
-) -> None:
-    chunk_s = 0.2
+def _killed_recording(
+    tmp_path: Path,
+    rclpy_context: object,
+    start_node: object,
+    chunk_s: float,
+    count: int,
+    quiet_s: float,
+) -> tuple[list[float], float, list[int]]:
+    """Record ``count`` encoder ticks at 1 kHz, wait ``quiet_s``, SIGKILL, recover.
+
+    Returns the send times, the kill time (wall) and the ticks in the recovered bag, in order.
+    """
     recorder = start_node(  # type: ignore[operator]
         "flexlink_record", "recorder",
         "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
@@ -126,7 +134,8 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     executor.add_node(node)
     enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
     assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
-    sent = _deadline_publish(1500, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
+    sent = _deadline_publish(count, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
+    time.sleep(quiet_s)
     t_kill = time.time()
     assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL
     executor.remove_node(node)
@@ -135,6 +144,14 @@ def test_sigkill_then_recover_loses_at_most_the_last_chunk(
     result = recover_bag(tmp_path / "bag")
     with BagReader(result.output) as reader:
         ticks = [read_tick(m.data)[0] for m in reader.messages([f"{NS}/encoder"])]
+    return sent, t_kill, ticks
+
+
+def test_sigkill_then_recover_loses_at_most_the_last_chunk(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    chunk_s = 0.2
+    sent, t_kill, ticks = _killed_recording(tmp_path, rclpy_context, start_node, chunk_s, 1500, 0.0)
     assert ticks == list(range(len(ticks))), "a contiguous prefix, in order"
     # Bound: a chunk is closed once its oldest message is chunk_duration_s old (checked after
     # every drain, 20 ms); a SIGKILL keeps what was written (page cache).
@@ -149,25 +166,8 @@ def test_sigkill_after_the_messages_stopped_keeps_every_message(
 ) -> None:
     """The open chunk also ages while nothing comes: it is closed without a further message."""
     chunk_s = 0.2
-    recorder = start_node(  # type: ignore[operator]
-        "flexlink_record", "recorder",
-        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
-        "-p", f"chunk_duration_s:={chunk_s}", "-p", "parameter_namespace:=''",
-        "-p", f"include:=['{NS}/*']",
-    )  # fmt: skip
-    node = Node("quiet_then_kill", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
-    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
-    executor.add_node(node)
-    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
-    assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
-    _deadline_publish(300, 1e-3, lambda j: enc.publish(EncoderReading(tick=j)))
-    time.sleep(chunk_s + 0.5)  # nothing published: the chunk must still be closed by its age
-    assert recorder.stop(signal.SIGKILL) == -signal.SIGKILL
-    executor.remove_node(node)
-    node.destroy_node()
-    result = recover_bag(tmp_path / "bag")
-    with BagReader(result.output) as reader:
-        ticks = [read_tick(m.data)[0] for m in reader.messages([f"{NS}/encoder"])]
+    quiet_s = chunk_s + 0.5  # nothing published: the chunk must still be closed by its age
+    _, _, ticks = _killed_recording(tmp_path, rclpy_context, start_node, chunk_s, 300, quiet_s)
     assert ticks == list(range(300))
 
 
