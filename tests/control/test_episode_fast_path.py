@@ -28,22 +28,7 @@ from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
 from flexlink_sim.sensors import encoder_counts
 
-PER_TICK = (
-    "encoder_angle_rad",
-    "encoder_counts",
-    "bridge_voltage_v",
-    "sg_tip_deflection_m",
-    "command_v",
-    "drive",
-    "saturated",
-    "hub_angle_rad",
-    "hub_rate_rad_s",
-    "tip_deflection_m",
-    "tip_position_m",
-    "armature_current_a",
-    "limit_low",
-    "limit_high",
-)
+PER_TICK = sorted(RECORD_FIELDS)  # every per-tick field of EpisodeRecord
 
 
 def _reference(

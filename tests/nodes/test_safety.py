@@ -11,6 +11,7 @@ import math
 import os
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,23 @@ def _set(graph: RunningGraph, node: str, **values: Any) -> list[Any]:
     future = client.set_parameters(params)
     graph.spin_until(future.done, 10.0, f"set_parameters on {node}")
     return list(future.result().results)
+
+
+def _drive_the_plant_from(
+    graph: RunningGraph, probe: Any, pub: Any, on_encoder: Callable[[EncoderReading], None]
+) -> None:
+    """Answer the plant's encoder with ``on_encoder`` (it publishes on ``pub``, motor_drive).
+
+    Returns once the plant and the probe are matched both ways.
+    """
+    probe.create_subscription(EncoderReading, "encoder", on_encoder, SENSOR_QOS)
+    graph.spin_until(
+        lambda: (
+            pub.get_subscription_count() >= 1 and probe.count_publishers("/flexlink/encoder") >= 1
+        ),
+        30.0,
+        "plant",
+    )
 
 
 # --------------------------------------------------------------------------- watchdog
@@ -290,15 +308,7 @@ def test_hitting_a_limit_switch_holds_the_hub_at_the_stop_and_is_reported(tmp_pa
             d.header.stamp = msg.header.stamp
             pub.publish(d)
 
-        probe.create_subscription(EncoderReading, "encoder", on_encoder, SENSOR_QOS)
-        graph.spin_until(
-            lambda: (
-                pub.get_subscription_count() >= 1
-                and probe.count_publishers("/flexlink/encoder") >= 1
-            ),
-            30.0,
-            "plant",
-        )
+        _drive_the_plant_from(graph, probe, pub, on_encoder)
         graph.client.reset(
             graph.executor, setpoint_rad=0.0, duration_s=1.0, initial_hub_angle_rad=1.2
         )
@@ -361,15 +371,7 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
             d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
             pub.publish(d)
 
-        probe.create_subscription(EncoderReading, "encoder", on_encoder, SENSOR_QOS)
-        graph.spin_until(
-            lambda: (
-                pub.get_subscription_count() >= 1
-                and probe.count_publishers("/flexlink/encoder") >= 1
-            ),
-            30.0,
-            "plant",
-        )
+        _drive_the_plant_from(graph, probe, pub, on_encoder)
         graph.client.reset(graph.executor, setpoint_rad=0.0, duration_s=0.5)
         result = graph.client.run(graph.executor, duration_s=0.5, check=graph.check_alive)
         assert result.success, result.message
