@@ -66,6 +66,7 @@ RELAY_ROLES = ("plant", "controller", "amplifier")
 RELAY_TOPICS = ("relay_a", "relay_b", "relay_c")  # published by the role of the same index
 RELAY_STOP = 2**64 - 1  # the tick (uint64) of the plant's final "stop" message
 RELAY_RESEND_S = 0.02
+RELAY_LINGER_S = 0.2  # a role forwards stop messages this long before it exits
 RELAY_MAX_TICKS = 10_000
 RELAY_WARMUP_TICKS = 100
 
@@ -115,14 +116,22 @@ class _RelayForwarder:
     """Republish every message of ``src`` on ``dst``; forward the stop message, then stop."""
 
     def __init__(self, node: Node, src: str, dst: str) -> None:
-        self.stopped = False
+        self.stopped_at: float | None = None  # monotonic time of the first stop message
         self._pub = node.create_publisher(MotorCommand, dst, COMMAND_QOS)
         node.create_subscription(MotorCommand, src, self._on_message, COMMAND_QOS)
 
     def _on_message(self, msg: MotorCommand) -> None:
         self._pub.publish(msg)
-        if msg.tick == RELAY_STOP:
-            self.stopped = True
+        if msg.tick == RELAY_STOP and self.stopped_at is None:
+            self.stopped_at = time.monotonic()
+
+    def done(self, linger_s: float = RELAY_LINGER_S) -> bool:
+        """True ``linger_s`` after the first stop: until then repeated stops are forwarded too.
+
+        A role that left at once could take its only forwarded stop with it (a best-effort
+        message still in flight when the process ends), and the next role would never stop.
+        """
+        return self.stopped_at is not None and time.monotonic() - self.stopped_at > linger_s
 
 
 def _relay_forwarder(node: Node, role: str) -> _RelayForwarder:
@@ -288,7 +297,7 @@ def relay_role(role: str, namespace: str) -> None:
         executor = EventsExecutor()
         executor.add_node(node)
         try:
-            while not stop.is_set() and not forwarder.stopped and os.getppid() == parent:
+            while not stop.is_set() and not forwarder.done() and os.getppid() == parent:
                 executor.spin_once(timeout_sec=0.05)
         finally:
             executor.remove_node(node)
