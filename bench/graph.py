@@ -25,6 +25,10 @@ Prints one JSON object. Measured side by side in one run (machine load affects a
   ticks, wall time, speed as a multiple of real time, resends, CPU per process and in total (%
   of one core over the measured window) and CPU microseconds per tick.
 
+``machine`` also names the cpuidle driver and the guest halt-polling window
+(``guest_halt_poll_ns``): on this VM (0) an idle vCPU halts at once and every cross-process
+wake-up pays a VM exit, which sets much of the multi-process numbers.
+
 Targets (issue 4, this 2-core machine) are checked and reported under ``targets``; the lockstep
 ones carry the bare relay's speed (``bare_relay_speed_x_realtime``) beside the graph's.
 Run: ``python bench/graph.py [--duration 60] [--setpoint 0.5] [--relay-only]``.
@@ -69,6 +73,27 @@ RELAY_RESEND_S = 0.02
 RELAY_LINGER_S = 0.2  # a role forwards stop messages this long before it exits
 RELAY_MAX_TICKS = 10_000
 RELAY_WARMUP_TICKS = 100
+
+
+def idle_polling() -> dict[str, Any]:
+    """How an idle CPU waits here: the cpuidle driver and the guest halt-polling window.
+
+    On a VM with ``haltpoll`` and ``guest_halt_poll_ns`` 0 every idle vCPU halts at once, and
+    waking it (a message for another process, a timer) costs a VM exit and entry: that is most
+    of a cross-process message's latency here (docs/graph.md). ``None`` where the file is absent.
+    """
+
+    def read(path: str) -> str | None:
+        try:
+            return Path(path).read_text().strip()
+        except OSError:
+            return None
+
+    poll = read("/sys/module/haltpoll/parameters/guest_halt_poll_ns")
+    return {
+        "cpuidle_driver": read("/sys/devices/system/cpu/cpuidle/current_driver"),
+        "guest_halt_poll_ns": int(poll) if poll is not None else None,
+    }
 
 
 def bare_loop(duration_s: float, dt: float = 1e-3, margin_s: float = 250e-6) -> dict[str, Any]:
@@ -454,6 +479,7 @@ def main() -> None:
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
             "load_avg_1min": os.getloadavg()[0],
+            **idle_polling(),
         },
     }
     if args.relay_only:
