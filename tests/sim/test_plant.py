@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from flexlink_sim.sensors import (
     strain_from_bridge,
     surface_strain,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 
@@ -330,3 +333,61 @@ def test_amm_and_fem_agree_dynamically_when_converged(link2: PlantParams) -> Non
     J = link2.hub_inertia_kg_m2 + link2.link.rho_A * L**3 / 3 + link2.payload.tip_mass_kg * L**2
     mean_final = np.mean(runs["amm"].hub_angle_rad[800:, 0])
     assert mean_final == pytest.approx(0.05 * 0.3**2 / J, rel=2e-4)
+
+
+def _bits(v: float | int) -> bytes:
+    return np.float64(v).tobytes()  # -0.0 and 0.0 differ here
+
+
+_SENSE_PAIRS: dict[tuple[str, int | None], tuple[Plant, Plant]] = {}
+
+
+def _sense_pair(quantization: str, seed: int | None) -> tuple[Plant, Plant]:
+    """Two link-1 plants alike (built once): their noise streams stay in step (equal draws)."""
+    key = (quantization, seed)
+    if key not in _SENSE_PAIRS:
+        p = load_preset("link1")
+        p = dataclasses.replace(
+            p, encoder=dataclasses.replace(p.encoder, quantization=quantization)
+        )
+        _SENSE_PAIRS[key] = (Plant(p, noise_seed=seed), Plant(p, noise_seed=seed))
+    return _SENSE_PAIRS[key]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2),
+    st.sampled_from([1e-9, 1e-4, 1.0, 30.0]),
+    st.sampled_from(["floor", "round"]),
+    st.sampled_from([None, 3]),
+)
+def test_one_arm_sense_is_bit_identical_to_the_array_path(
+    coords: list[float], scale: float, quantization: str, seed: int | None
+) -> None:
+    """The plant node's float path reads the same counts, volts and deflection, bit for bit."""
+    one, ref = _sense_pair(quantization, seed)
+    x = one.initial_state(0.0)
+    x[0, :2] = np.array(coords) * scale  # hub and first flexible coordinate
+    x[0, 1] *= 1e-3  # deflections and strains from small to beyond the ADC's range
+    for _ in range(3):  # successive noise draws stay in step
+        counts, angle, volts, defl, theta = one.sense_one(x)
+        s = ref.sense(x)
+        assert isinstance(counts, int) and counts == int(s.encoder_counts[0])
+        assert _bits(angle) == _bits(s.encoder_angle_rad[0])
+        assert _bits(volts) == _bits(s.bridge_voltage_v[0])
+        assert _bits(defl) == _bits(s.tip_deflection_m[0])
+        assert theta == pytest.approx(ref.truth(x).hub_angle_rad[0], rel=1e-14, abs=1e-300)
+
+
+def test_one_arm_sense_keeps_the_sign_of_a_zero_reading(link2: PlantParams) -> None:
+    """np.rint(-0.3) is -0.0: the float path publishes the same signed zero."""
+    plant = Plant(link2)
+    lsb_v = link2.strain_gauge.adc_lsb_v
+    x = plant.initial_state(0.0)
+    col = plant._sense_cols[:, 1]  # bridge volts per unit of each state
+    k = int(np.argmax(np.abs(col)))
+    x[0, k] = -0.3 * lsb_v / col[k]
+    _, _, volts, defl, _ = plant.sense_one(x)
+    assert volts == 0.0 and math.copysign(1.0, volts) == -1.0
+    assert _bits(volts) == _bits(plant.sense(x).bridge_voltage_v[0])
+    assert _bits(defl) == _bits(plant.sense(x).tip_deflection_m[0])

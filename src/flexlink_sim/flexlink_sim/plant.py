@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from typing import cast
+from typing import cast, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -385,6 +385,42 @@ class Plant:
         angle = cast(FloatArray, counts * res)  # int64 * float: float64
         return counts, angle, sampled, defl
 
+    def sense_one(self, x: FloatArray) -> tuple[int, float, float, float, float]:
+        """:meth:`sense` for one arm (B = 1) on Python floats: the plant node's hot path.
+
+        The same IEEE operations in the same order as :meth:`_sense_arrays` (bit-identical,
+        signed zeros included) and the same noise draw, without the per-call cost of numpy on
+        1-element arrays. A non-finite state takes the array path.
+
+        Parameters
+        ----------
+        x : ndarray, shape (1, n_states)
+            State at the sample time (not checked).
+
+        Returns
+        -------
+        tuple
+            (encoder counts, encoder angle [rad], sampled bridge voltage [V], calibrated tip
+            deflection y(L) [m] (eq. 3.41), hub angle theta [rad] of the state (not quantized)).
+        """
+        res, floor, lsb, half, vps, k_defl = self._sense_consts
+        theta, volts = (x @ self._sense_cols)[0].tolist()
+        if not (math.isfinite(theta) and math.isfinite(volts)):
+            counts_a, angle_a, sampled_a, defl_a = self._sense_arrays(x)
+            return int(counts_a[0]), float(angle_a[0]), float(sampled_a[0]), float(defl_a[0]), theta
+        ratio = theta / res
+        counts = math.floor(ratio) if floor else round(ratio)  # np.rint: half to even, as round
+        if self._rng is not None and self._noise_std > 0.0:
+            volts = volts + self._noise_std * float(self._rng.standard_normal(1)[0])
+        code = volts / lsb
+        if math.isfinite(code):
+            # np.rint keeps the sign of a zero (rint(-0.3) = -0.0): copysign does the same
+            code = math.copysign(float(round(code)), code)
+        code = min(max(code, -half), half - 1)  # NaN-free here: the order of np.maximum/minimum
+        sampled = code * lsb
+        defl = (sampled / vps) * k_defl
+        return counts, counts * res, sampled, defl, theta
+
     def truth(self, x: FloatArray, drive: FloatArray | float | None = None) -> GroundTruth:
         """Ground truth at state ``x`` (pure: no noise drawn).
 
@@ -451,11 +487,19 @@ class Plant:
             return x @ self._truth_cols  # the same product as in truth()
         return np.matmul(x, self._truth_cols, out=out)
 
-    def at_low_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
+    @overload
+    def at_low_limit(self, hub_angle_rad: float) -> bool: ...
+    @overload
+    def at_low_limit(self, hub_angle_rad: FloatArray) -> BoolArray: ...
+    def at_low_limit(self, hub_angle_rad: FloatArray | float) -> BoolArray | bool:
         """Hub at (or beyond) the low limit switch, elementwise on angles [rad] of any shape."""
         return hub_angle_rad <= self._low + _STOP_TOL_RAD
 
-    def at_high_limit(self, hub_angle_rad: FloatArray) -> BoolArray:
+    @overload
+    def at_high_limit(self, hub_angle_rad: float) -> bool: ...
+    @overload
+    def at_high_limit(self, hub_angle_rad: FloatArray) -> BoolArray: ...
+    def at_high_limit(self, hub_angle_rad: FloatArray | float) -> BoolArray | bool:
         """Hub at (or beyond) the high limit switch, elementwise on angles [rad] of any shape."""
         return hub_angle_rad >= self._high - _STOP_TOL_RAD
 

@@ -446,20 +446,10 @@ class PlantNode(Node):
         ns = self._now_ns_for_tick(j)
         self.last_stamp_ns = ns
         x = self.x  # plant.step returns a new array: x_j stays as it is for a resend
-        sensed = self.plant.sense(x)
-        hub = self.plant.truth_outputs(x)[0]  # theta, theta_dot, ... (one product)
-        theta = hub[0]
+        counts, angle, bridge, defl, theta = self.plant.sense_one(x)  # = plant.sense, on floats
         low = bool(self.plant.at_low_limit(theta))
         high = bool(self.plant.at_high_limit(theta))
-        sample = (
-            ns,
-            int(sensed.encoder_counts[0]),
-            float(sensed.encoder_angle_rad[0]),
-            float(sensed.bridge_voltage_v[0]),
-            float(sensed.tip_deflection_m[0]),
-            float(hub[1]),
-            x,
-        )
+        sample = (ns, counts, angle, bridge, defl, x)
         if low or high:
             self.counters["limit_ticks"] += 1
             if (low, high) != self.limit_state:
@@ -482,7 +472,7 @@ class PlantNode(Node):
 
     def _publish(self, j: int, sample: tuple[Any, ...], resend: bool = False) -> None:
         """Fill the node's reusable messages with tick j's ``sample`` and publish them."""
-        ns, counts, angle, bridge, defl, rate, x = sample
+        ns, counts, angle, bridge, defl, x = sample
         stamp = _stamp(ns)
         enc, sg = self._m_enc, self._m_sg
         enc.header.stamp = stamp
@@ -507,7 +497,7 @@ class PlantNode(Node):
             js = self._m_js
             js.header.stamp = stamp
             js.position = [angle]
-            js.velocity = [rate]
+            js.velocity = [float(self.plant.truth_outputs(x)[0, 1])]  # theta_dot [rad/s]
             self.pub_joint.publish(js)
         if self.pub_truth.get_subscription_count():
             truth = self.plant.truth(x)
