@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from flexlink_sim.amplifier import Amplifier, AmplifierError, Watchdog
 from flexlink_sim.params import AmplifierParams, load_preset
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 @pytest.fixture(scope="module")
@@ -72,3 +74,44 @@ def test_watchdog() -> None:
         Watchdog(0.0)
     with pytest.raises(AmplifierError, match="finite"):
         dog.feed(math.nan)
+
+
+def _bits(v: float) -> bytes:
+    return np.float64(v).tobytes()  # -0.0 and 0.0 differ here
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.floats(-40.0, 40.0), st.sampled_from([math.nan, -0.0, 10.0, -10.0])),
+            st.integers(1, 400),
+        ),
+        min_size=1,
+        max_size=8,
+    ),
+    st.sampled_from(["current", "voltage"]),
+)
+def test_one_channel_float_path_is_bit_identical_to_the_array_path(
+    amp_params: AmplifierParams, commands: list[tuple[float, int]], mode: str
+) -> None:
+    """Held commands (long enough to fold back to the continuous current): same drive, same
+    saturation flag, same I^2t state, bit for bit."""
+    one = Amplifier(amp_params, mode=mode)  # type: ignore[arg-type]
+    ref = Amplifier(amp_params, mode=mode)  # type: ignore[arg-type]
+    for u, repeat in commands:
+        for _ in range(repeat):
+            drive, saturated = one.drive_one(u)
+            d_ref, s_ref = ref.drive_of(np.array([u]))
+            assert isinstance(drive, float) and isinstance(saturated, bool)
+            assert _bits(drive) == _bits(d_ref[0]) and saturated == bool(s_ref[0])
+            assert _bits(one.thermal_a2[0]) == _bits(ref.thermal_a2[0])
+    assert one.bad_command_count[0] == ref.bad_command_count[0]
+
+
+def test_one_channel_float_path_folds_back(amp_params: AmplifierParams) -> None:
+    """The float path reaches the I^2t fold-back (the property test's long holds do too)."""
+    one = Amplifier(amp_params)
+    out = [one.drive_one(20.0)[0] for _ in range(3000)]
+    assert out[0] == amp_params.peak_current_a
+    assert out[-1] == amp_params.max_continuous_current_a

@@ -170,6 +170,38 @@ class Amplifier:
             return out, saturated
         return self._voltage_core(command_v)
 
+    def drive_one(self, command_v: float) -> tuple[float, bool]:
+        """:meth:`drive_of` for one channel (B = 1) on Python floats: the amplifier node's path.
+
+        The same IEEE operations in the same order (bit-identical, thermal state included)
+        without the per-call cost of numpy on 1-element arrays. A non-finite command takes the
+        full :meth:`apply` path (zero output, counted).
+
+        Parameters
+        ----------
+        command_v : float
+            Controller output u [V].
+
+        Returns
+        -------
+        tuple of (float, bool)
+            The drive (current reference [A] or armature voltage [V]) and whether it saturated.
+        """
+        if not math.isfinite(command_v):
+            o = self.apply(np.array([command_v]))
+            return float(o.drive[0]), bool(o.saturated[0])
+        p = self.params
+        if self.mode == "current":
+            thermal = float(self.thermal_a2[0])
+            limit = p.max_continuous_current_a if thermal > self._cont2 else p.peak_current_a
+            raw = p.current_gain_a_v * command_v
+            out = min(max(raw, -limit), limit)  # np.clip / np.minimum(np.maximum(...)) order
+            self.thermal_a2[0] = self._decay * thermal + (1.0 - self._decay) * (out * out)
+            return out, out != raw
+        raw = p.voltage_gain_v_v * command_v
+        out = min(max(raw, -p.max_voltage_v), p.max_voltage_v)
+        return out, out != raw
+
     def _current_core(
         self, u: FloatArray
     ) -> tuple[FloatArray, BoolArray, BoolArray, FloatArray, FloatArray | None]:

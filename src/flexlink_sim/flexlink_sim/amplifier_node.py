@@ -30,7 +30,6 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
@@ -46,6 +45,9 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
+
+#: The fields of one drive: tick, stamp, current [A], voltage [V], saturated, fault reason.
+_Answer = tuple[int, TimeMsg, float, float, bool, str]
 
 __all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "main"]
 
@@ -130,7 +132,11 @@ class AmplifierNode(Node):
         self.fault = ""
         self.last_tick = 0
         self.last_stamp = TimeMsg()
-        self.answers: OrderedDict[tuple[int, int], MotorDrive] = OrderedDict()
+        # the fields of each recent normal answer, by (tick, stamp): a repeated tick gets them again
+        self.answers: OrderedDict[tuple[int, int], _Answer] = OrderedDict()
+        # one message, refilled for every drive (cheaper than building one per tick)
+        self._m_drive = MotorDrive(mode=self.mode_code)
+        self._m_drive.header.frame_id = "hub"
         self.counters = {
             "commands": 0,
             "rejected_nonfinite": 0,
@@ -184,28 +190,24 @@ class AmplifierNode(Node):
         voltage_v: float,
         saturated: bool,
         fault: str,
-    ) -> MotorDrive:
-        msg = MotorDrive(
-            tick=tick,
-            mode=self.mode_code,
-            current_a=current_a,
-            voltage_v=voltage_v,
-            enabled=self.enabled,
-            saturated=saturated,
-            fault=bool(fault),
-            fault_reason=fault,
-        )
+    ) -> None:
+        msg = self._m_drive
         msg.header.stamp = stamp
-        msg.header.frame_id = "hub"
+        msg.tick = tick
+        msg.current_a = current_a
+        msg.voltage_v = voltage_v
+        msg.enabled = self.enabled
+        msg.saturated = saturated
+        msg.fault = bool(fault)
+        msg.fault_reason = fault
         self.pub_drive.publish(msg)
-        return msg
 
     def _on_command(self, msg: MotorCommand) -> None:
         tick = int(msg.tick)
         key = (tick, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
         cached = self.answers.get(key)
         if cached is not None and not self.fault and self.enabled:
-            self.pub_drive.publish(cached)  # a repeated tick: same drive, model not stepped
+            self._publish(*cached)  # a repeated tick: same drive, model not stepped
             return
         if tick == 0 or tick < self.last_tick:
             self.amp.reset()  # a new episode: thermal state zeroed, as simulate_episode does
@@ -245,16 +247,15 @@ class AmplifierNode(Node):
         self._wd_timer.reset()  # the check comes one timeout after the newest command
         self.armed = True
         # u is finite and within the limit (checked above): the library's lean path
-        value, sat = self.amp.drive_of(np.array([u]))
-        saturated = bool(sat[0])
+        value, saturated = self.amp.drive_one(u)
         if saturated:
             self.counters["saturated"] += 1
         current, voltage = (
-            (float(value[0]), 0.0) if self.mode_code == MotorDrive.MODE_CURRENT
-            else (0.0, float(value[0]))
-        )  # fmt: skip
-        drive = self._publish(tick, msg.header.stamp, current, voltage, saturated, "")
-        self.answers[key] = drive
+            (value, 0.0) if self.mode_code == MotorDrive.MODE_CURRENT else (0.0, value)
+        )
+        answer = (tick, msg.header.stamp, current, voltage, saturated, "")
+        self._publish(*answer)
+        self.answers[key] = answer
         if len(self.answers) > 8:
             self.answers.popitem(last=False)
 
