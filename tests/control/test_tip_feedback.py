@@ -132,16 +132,29 @@ def test_bad_inputs_raise_with_the_value() -> None:
 def test_one_arm_float_path_is_bit_identical_to_the_batch_path(
     readings: list[tuple[float, float]], kd: float, kf: float
 ) -> None:
-    """B = 1 runs on Python floats; its commands and filter states equal a batch's bit for bit."""
+    """B = 1 runs on Python floats (step and step_one); commands and filter states equal a
+    batch's bit for bit."""
     gains = TipFeedbackGains(17.9569, kd, kf)
     one = TipFeedbackController(gains, dt_s=1e-3, derivative_cutoff_hz=50.0, batch=1)
     many = TipFeedbackController(gains, dt_s=1e-3, derivative_cutoff_hz=50.0, batch=3)
+    twin = TipFeedbackController(gains, dt_s=1e-3, derivative_cutoff_hz=50.0, batch=1)
     one.reset(0.1, 0.0)
+    twin.reset(0.1, 0.0)
     many.reset(0.1, 0.0)
     for theta, y in readings:
         u1 = one.step(np.array([theta]), np.array([y]), 0.5)
+        u_one = twin.step_one(theta, y, 0.5)
         u3 = many.step(np.full(3, theta), np.full(3, y), 0.5)
-        assert u1.shape == (1,)
+        assert u1.shape == (1,) and isinstance(u_one, float)
         assert u1[0] == u3[0] or (np.isnan(u1[0]) and np.isnan(u3[0]))
+        assert np.float64(u_one).tobytes() == u1[0].tobytes()
         assert one.hub_rate_rad_s[0] == many.hub_rate_rad_s[0]
         assert one.tip_rate_m_s[0] == many.tip_rate_m_s[0]
+
+
+def test_step_one_refuses_non_finite_readings_and_a_batch() -> None:
+    c = TipFeedbackController(TipFeedbackGains(1.0, 1.0, 1.0), batch=1)
+    with pytest.raises(ControlError, match="tip_deflection_m must be finite"):
+        c.step_one(0.0, math.inf, 0.0)
+    with pytest.raises(ControlError, match="needs a controller of batch 1"):
+        TipFeedbackController(TipFeedbackGains(1.0, 1.0, 1.0), batch=2).step_one(0.0, 0.0, 0.0)

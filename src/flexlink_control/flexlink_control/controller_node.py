@@ -28,7 +28,6 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_sim.node_support import (
     COMMAND_QOS,
@@ -128,7 +127,11 @@ class ControllerNode(Node):
         self.strict = bool(v["strict_tick_order"])
         # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
         self.pending: dict[tuple[int, int], list[Any]] = {}
-        self.answers: OrderedDict[tuple[int, int], MotorCommand] = OrderedDict()
+        # the command of each recent tick, by (tick, stamp): a repeated tick gets it again
+        self.answers: OrderedDict[tuple[int, int], tuple[int, Any, float]] = OrderedDict()
+        # one message, refilled for every command (cheaper than building one per tick)
+        self._m_cmd = MotorCommand()
+        self._m_cmd.header.frame_id = "hub"
         self.answered_tick = -1
         self.answered_stamp = -1
         self.need_reset = True
@@ -212,7 +215,7 @@ class ControllerNode(Node):
         cached = self.answers.get(key)
         if cached is not None:  # a repeated tick: same answer, filters not stepped again
             self.counters["repeats"] += 1
-            self.pub_cmd.publish(cached)
+            self._publish_command(*cached)
             return
         tick, stamp_ns = key
         new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
@@ -244,28 +247,33 @@ class ControllerNode(Node):
                 # the (noise-free) encoder angle and zero deflection.
                 self.controller.reset(theta, 0.0)
                 self.need_reset = False
-            out = self.controller.step(np.array([theta]), np.array([y]), self.theta_d)
-            u = float(out[0])
+            u = self.controller.step_one(theta, y, self.theta_d)
             if abs(u) >= self.controller.output_limit_v:
                 self.counters["saturated"] += 1
-        cmd = MotorCommand(tick=tick, voltage_v=u)
-        cmd.header.stamp = enc.header.stamp
-        cmd.header.frame_id = "hub"
+        answer = (tick, enc.header.stamp, u)
         self.answered_tick = tick
         self.answered_stamp = stamp_ns
-        self.answers[key] = cmd
+        self.answers[key] = answer
         if len(self.answers) > _CACHE:
             self.answers.popitem(last=False)
         if len(self.pending) > _CACHE:  # readings whose partner was lost
             for old in [k for k in self.pending if k[1] < stamp_ns][: len(self.pending) - _CACHE]:
                 del self.pending[old]
         self.counters["answers"] += 1
-        self.pub_cmd.publish(cmd)
+        self._publish_command(*answer)
         if self.strict:  # a deferred next tick may be complete now
             for nxt, (e, g) in list(self.pending.items()):
                 if nxt[0] == tick + 1 and e is not None and g is not None:
                     self._maybe_answer(nxt)
                     break
+
+    def _publish_command(self, tick: int, stamp: Any, voltage_v: float) -> None:
+        """Publish the command of ``tick``, stamped with the stamp of the readings it answers."""
+        cmd = self._m_cmd
+        cmd.header.stamp = stamp
+        cmd.tick = tick
+        cmd.voltage_v = voltage_v
+        self.pub_cmd.publish(cmd)
 
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = dict(self.counters)

@@ -233,7 +233,8 @@ class TipFeedbackController:
 
     def _step_core(self, theta: FloatArray, y: FloatArray, sp: FloatArray) -> FloatArray:
         if self.batch == 1:
-            return self._step_one(float(theta[0]), float(y[0]), float(sp.reshape(-1)[0]))
+            u1 = self._step_one(float(theta[0]), float(y[0]), float(sp.reshape(-1)[0]))
+            return np.array([u1])
         b0, a1 = self._b0, self._a1
         # r_k = b0 (v_k - v_{k-1}) - a1 r_{k-1}
         self.hub_rate_rad_s *= -a1
@@ -248,12 +249,37 @@ class TipFeedbackController:
         np.maximum(u, -self.output_limit_v, out=u)
         return np.minimum(u, self.output_limit_v, out=u)
 
-    def _step_one(self, theta: float, y: float, sp: float) -> FloatArray:
-        """Run :meth:`_step_core` for B = 1 on Python floats (the controller node's hot path).
+    def step_one(self, hub_angle_rad: float, tip_deflection_m: float, setpoint_rad: float) -> float:
+        """:meth:`step` for one arm (B = 1) on Python floats: the controller node's hot path.
 
-        The same IEEE operations in the same order, so the results are bit-identical, without
+        The same IEEE operations in the same order as the batch path (bit-identical), without
         the per-call cost of numpy on 1-element arrays.
+
+        Parameters
+        ----------
+        hub_angle_rad, tip_deflection_m, setpoint_rad : float
+            theta [rad], y(L) [m] and theta_des [rad], finite.
+
+        Returns
+        -------
+        float
+            Command voltage u [V].
+
+        Raises
+        ------
+        ControlError
+            When the controller has B > 1, or a value is not finite.
         """
+        if self.batch != 1:
+            raise ControlError(f"step_one needs a controller of batch 1, this one has {self.batch}")
+        if not math.isfinite(hub_angle_rad + tip_deflection_m + setpoint_rad):
+            _finite("hub_angle_rad", np.array([hub_angle_rad]))
+            _finite("tip_deflection_m", np.array([tip_deflection_m]))
+            _finite("setpoint_rad", np.array([setpoint_rad]))
+        return self._step_one(hub_angle_rad, tip_deflection_m, setpoint_rad)
+
+    def _step_one(self, theta: float, y: float, sp: float) -> float:
+        """Eq. 4.1 and the filter update of :meth:`_step_core` for B = 1 on Python floats."""
         b0, minus_a1 = self._b0, -self._a1
         rate = float(self.hub_rate_rad_s[0]) * minus_a1 + b0 * (theta - float(self._prev_theta[0]))
         tip_rate = float(self.tip_rate_m_s[0]) * minus_a1 + b0 * (y - float(self._prev_y[0]))
@@ -268,4 +294,4 @@ class TipFeedbackController:
             u = -lim
         elif u > lim:
             u = lim
-        return np.array([u])
+        return u
