@@ -221,14 +221,14 @@ class ControllerNode(Node):
         new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
             tick < self.answered_tick and stamp_ns > self.answered_stamp
         )
-        if (
-            self.strict
-            and not new_episode
-            and self.answered_tick >= 0
-            and tick > self.answered_tick + 1
-        ):
-            # An earlier tick is incomplete (a lost message): answer in order once the plant
-            # has resent it, so the filters see the ticks in sequence (lockstep determinism).
+        follows = tick == self.answered_tick + 1 and stamp_ns > self.answered_stamp
+        joins = tick >= 2 and (new_episode or self.answered_tick < 0)
+        if self.strict and tick > 0 and not follows and not joins:
+            # The previous tick is not answered yet (a lost or late message, also tick 0 of an
+            # episode): answer in order once the plant has resent it, so the filters see the
+            # ticks in sequence (lockstep determinism). Tick 1 first means tick 0 is still to
+            # come (the plant publishes tick 2 only with drive 0 in); a first tick >= 2 is a
+            # controller joining a running episode, answered as it comes.
             self.pending[key] = [enc, sg]
             self.counters["deferred"] += 1
             return
@@ -263,7 +263,7 @@ class ControllerNode(Node):
         self._publish_command(*answer)
         if self.strict:  # a deferred next tick may be complete now
             for nxt, (e, g) in list(self.pending.items()):
-                if nxt[0] == tick + 1 and e is not None and g is not None:
+                if nxt[0] == tick + 1 and nxt[1] > stamp_ns and e is not None and g is not None:
                     self._maybe_answer(nxt)
                     break
 
