@@ -480,6 +480,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             self.duration_s = duration
             self.setpoint_rad = setpoint
             self.ready = True
+            self.reset_time = time.monotonic()  # run_episode waits setpoint_settle_s after it
             self.pub_setpoint.publish(
                 Setpoint(
                     header=self._header_stamp(self._now_ns_for_tick(0)),
