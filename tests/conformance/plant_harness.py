@@ -90,6 +90,7 @@ class PlantProcess:
             stdout=log,
             stderr=subprocess.STDOUT,
             env=dict(os.environ),
+            preexec_fn=_die_with_parent,  # noqa: PLW1509 (only prctl, as flexlink_bringup.launcher)
         )
 
     def log(self) -> str:

@@ -21,7 +21,7 @@ from flexlink_tuning.metrics import step_metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 
-from plant_harness import PlantProcess, Probe
+from plant_harness import PlantProcess, Probe, Recorded
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -50,8 +50,20 @@ def _assert_alone(probe: Probe) -> None:
     )
 
 
+def _report(message: str, procs: list[PlantProcess], rec: Recorded) -> str:
+    """``message``, each node's log and the newest /diagnostics of each node (for a failure)."""
+    newest = {s.name: s for arr in rec.diagnostics for s in arr.status}
+    diags = [
+        f"{name} [{s.message}] " + " ".join(f"{kv.key}={kv.value}" for kv in s.values)
+        for name, s in sorted(newest.items())
+    ]
+    return "\n".join([message, *(p.log() for p in procs), "--- /diagnostics ---", *diags])
+
+
 def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str, np.ndarray]:
     node = executable
+    tmp = tmp / package  # one log directory per episode (the amplifier's and controller's logs
+    tmp.mkdir()  # of the first episode are not overwritten by the second's)
     procs = [
         PlantProcess(package, executable, params, node, extra_args=FILES),
         PlantProcess(
@@ -90,8 +102,8 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
         reset, run, rec = probe.episode(
             lambda j: None, theta0=0.0, setpoint=SETPOINT, duration_s=2.0, timeout_s=120.0
         )
-        assert reset.success, reset.message
-        assert run.success, run.message
+        assert reset.success, _report(reset.message, procs, rec)
+        assert run.success, _report(run.message, procs, rec)
         _assert_alone(probe)
     finally:
         probe.close()
@@ -102,7 +114,10 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
     sg = {m.tick: m.tip_deflection_m for m in rec.strain}
     ticks = np.array(sorted(set(enc) & set(sg)))
     # the probe is a best-effort listener (the controller gets every tick, resent if lost)
-    assert len(ticks) >= 1900 and ticks[0] == 0
+    assert len(ticks) >= 1900 and ticks[0] == 0, (
+        f"{len(ticks)} ticks with both readings (encoder {len(enc)}, strain {len(sg)}), first "
+        f"{ticks[:3].tolist()}, of {run.ticks}; resends {stats['resends']}"
+    )
     theta = np.array([enc[t] for t in ticks])
     y = np.array([sg[t] for t in ticks])
     return {
