@@ -3,6 +3,7 @@ the metrics of the offline simulation of the same episode (the plant's own recor
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -106,8 +107,18 @@ def test_flexlink_up_bag_report_equals_the_offline_record(
     bag = run_dir / "bag"
     info = {t.name: t for t in bag_info(bag).topics}
     ticks = round(DURATION_S * 1000)
+    # on a failure: every topic's losses and the plant's own view (resends: the controller lost
+    # a reading too; none: only the recorder did)
+    losses = (
+        "\n".join(
+            f"{t.name}: {t.count} messages, {t.missed_ticks} ticks missed, gaps {t.gaps[:8]}"
+            for t in info.values()
+        )
+        + "\nplant: "
+        + json.dumps({k: result.stats.get(k) for k in ("speed_x_realtime", "resends")})
+    )
     for topic in ("/flexlink/encoder", "/flexlink/strain_gauge", "/flexlink/ground_truth"):
-        assert info[topic].missed_ticks == 0 and info[topic].episodes == 1, info[topic]
+        assert info[topic].missed_ticks == 0 and info[topic].episodes == 1, losses
         assert info[topic].count - info[topic].duplicate_ticks == ticks
     # no tick field: one message per tick and one per resend of a tick
     assert info["/clock"].count >= ticks, info["/clock"]
