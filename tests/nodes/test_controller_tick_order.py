@@ -35,15 +35,16 @@ class Loop:
         self.listener = rclpy.create_node("tick_order_listener", context=context)
         self.answered: list[int] = []
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.listener.create_subscription(
-            MotorCommand, "/motor_voltage", lambda m: self.answered.append(int(m.tick)), qos
-        )
+        self.listener.create_subscription(MotorCommand, "/motor_voltage", self._on_command, qos)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.listener)
         until = time.monotonic() + 10.0
         while self.controller.pub_cmd.get_subscription_count() < 1:
             assert time.monotonic() < until, "the listener never matched motor_voltage"
             self.executor.spin_once(timeout_sec=0.02)
+
+    def _on_command(self, msg: MotorCommand) -> None:
+        self.answered.append(int(msg.tick))
 
     def feed(self, tick: int, origin_ms: int = 0, strain: bool = True) -> None:
         """Both readings of ``tick`` (stamp = origin + tick ms), or the encoder only."""
