@@ -54,7 +54,13 @@ import numpy as np
 import psutil
 import rclpy
 from flexlink_bringup.episode import EpisodeClient, init_context, make_executor
-from flexlink_bringup.graph import GraphOptions, config_path, ros_args, write_overrides
+from flexlink_bringup.graph import (
+    GraphOptions,
+    config_path,
+    graph_environment,
+    ros_args,
+    write_overrides,
+)
 from flexlink_bringup.launcher import Launcher, ProcessSpec
 from flexlink_record.foxglove_bridge import FoxgloveWatcher
 from flexlink_sim.node_support import COMMAND_QOS, percentiles_us, ros_session
@@ -466,6 +472,8 @@ def main() -> None:
     parser.add_argument("--relay-role", choices=RELAY_ROLES[1:], help=argparse.SUPPRESS)
     parser.add_argument("--relay-namespace", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    # The graph's middleware settings, as flexlink up gives them (the relay roles inherit them).
+    os.environ.update(graph_environment(os.environ))
     if args.relay_role:
         relay_role(args.relay_role, args.relay_namespace)
         return
@@ -480,6 +488,7 @@ def main() -> None:
             "python": platform.python_version(),
             "load_avg_1min": os.getloadavg()[0],
             **idle_polling(),
+            "fastdds_profiles_file": os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"),
         },
     }
     if args.relay_only:

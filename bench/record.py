@@ -29,6 +29,7 @@ from typing import Any
 import psutil
 import rclpy
 from ament_index_python.packages import get_package_prefix
+from flexlink_bringup.graph import graph_environment
 from flexlink_record.info import bag_info
 from flexlink_record.writer import BagWriter, WriterOptions
 from flexlink_sim.node_support import COMMAND_QOS, SENSOR_QOS
@@ -53,6 +54,7 @@ os.environ.setdefault("FLEXLINK_BENCH_DOMAIN_ID", str(101 + os.getpid() % 100))
 os.environ.setdefault("FLEXLINK_BENCH_NS", f"/flexlink_bench{os.getpid()}")
 os.environ["ROS_DOMAIN_ID"] = os.environ["FLEXLINK_BENCH_DOMAIN_ID"]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.update(graph_environment(os.environ))  # the graph's middleware settings (flexlink up)
 NS = os.environ["FLEXLINK_BENCH_NS"]
 
 TOPICS: dict[str, tuple[Any, Any]] = {

@@ -13,7 +13,10 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
-        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.json")),
+        (
+            "share/" + package_name + "/config",
+            glob("config/*.yaml") + glob("config/*.json") + glob("config/*.xml"),
+        ),
         ("share/" + package_name + "/config/gains", glob("config/gains/*.yaml")),
     ],
     install_requires=["setuptools"],

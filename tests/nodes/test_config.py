@@ -6,7 +6,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from flexlink_bringup.graph import GraphOptions, _key_matches, load_params_file, params_for
+from flexlink_bringup.graph import (
+    GraphOptions,
+    _key_matches,
+    config_path,
+    graph_environment,
+    load_params_file,
+    params_for,
+)
 from flexlink_control.controller_node import CONTROLLER_PARAMS
 from flexlink_sim.amplifier_node import AMPLIFIER_PARAMS
 from flexlink_sim.node_support import ParamSpec
@@ -80,3 +87,37 @@ def test_bad_options_are_named() -> None:
         GraphOptions(plant="robot").validate()
     with pytest.raises(ValueError, match=r"nope\.yaml"):
         GraphOptions(gains=Path("nope.yaml")).validate()
+
+
+def test_graph_environment_sets_the_fastdds_profile_unless_the_user_chose_one() -> None:
+    profile = str(config_path("fastdds.xml"))
+    base = {"PATH": "/usr/bin", "ROS_DOMAIN_ID": "7"}
+    assert graph_environment(base) == {**base, "FASTRTPS_DEFAULT_PROFILES_FILE": profile}
+    for rmw in ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp"):
+        env = graph_environment({**base, "RMW_IMPLEMENTATION": rmw})
+        assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == profile
+    for own in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        mine = {**base, own: "/home/me/dds.xml"}
+        assert graph_environment(mine) == mine
+    cyclone = {**base, "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
+    assert graph_environment(cyclone) == cyclone
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in base  # the input is not changed
+
+
+def test_the_fastdds_profile_sizes_the_shared_memory_transport() -> None:
+    import xml.etree.ElementTree as ET  # noqa: PLC0415
+
+    ns = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(config_path("fastdds.xml")).getroot()
+    shm = [d for d in root.iterfind(".//p:transport_descriptor", ns)
+           if d.findtext("p:type", namespaces=ns) == "SHM"]  # fmt: skip
+    assert len(shm) == 1
+    assert int(shm[0].findtext("p:port_queue_capacity", namespaces=ns) or 0) >= 8192
+    assert int(shm[0].findtext("p:segment_size", namespaces=ns) or 0) >= 4 << 20
+    participant = root.find(".//p:participant", ns)
+    assert participant is not None and participant.get("is_default_profile") == "true"
+    used = [t.text for t in participant.iterfind(".//p:userTransports/p:transport_id", ns)]
+    types = {d.findtext("p:transport_id", namespaces=ns): d.findtext("p:type", namespaces=ns)
+             for d in root.iterfind(".//p:transport_descriptor", ns)}  # fmt: skip
+    # the transports of Fast DDS's own default
+    assert sorted(str(types[t]) for t in used if t) == ["SHM", "UDPv4"]

@@ -54,6 +54,9 @@ for _ in $(seq 60); do
   ros2 topic list 2>/dev/null | grep -q '^/flexlink/encoder$' && break; sleep 0.5
 done
 echo "== topics"; ros2 topic list
+echo "== plant middleware"  # the launch gives the nodes flexlink's Fast DDS profile
+PLANT=$(pgrep -s "$LAUNCH" -f "flexlink_sim/plant --ros-args" | head -1)
+tr '\0' '\n' < "/proc/$PLANT/environ" | grep '^FASTRTPS_DEFAULT_PROFILES_FILE='
 echo "== episode"
 timeout 60 ros2 service call /flexlink/plant/reset_episode flexlink_msgs/srv/ResetEpisode \
   "{initial_hub_angle_rad: 0.0, setpoint_rad: 0.5, duration_s: 3.0}"
@@ -112,6 +115,8 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     assert "float64 angle_rad" in out
     assert "/flexlink/encoder" in out and "/flexlink/motor_drive" in out
     assert "counts_per_rev: 4096" in out
+    profile = tmp_path / "install" / "flexlink_bringup" / "share" / "flexlink_bringup" / "config"
+    assert f"FASTRTPS_DEFAULT_PROFILES_FILE={profile / 'fastdds.xml'}" in out
     assert "success=True" in out and "ticks=3000" in out
     assert "Double value is: 17.9569" in out
     assert "Setting parameter failed" in out

@@ -56,7 +56,7 @@ def test_console_scripts_are_where_ros2_run_looks(package: str) -> None:
 
 def test_presets_and_launch_files_are_installed() -> None:
     share = Path(get_package_share_directory("flexlink_bringup"))
-    for source in sorted((ROOT / "config").rglob("*.yaml")):
+    for source in sorted([*(ROOT / "config").rglob("*.yaml"), *(ROOT / "config").glob("*.xml")]):
         installed = share / "config" / source.relative_to(ROOT / "config")
         assert installed.exists(), f"{source.name} is not installed to {installed}"
     for launch_file in sorted((ROOT / "src" / "flexlink_bringup" / "launch").glob("*.launch.py")):

@@ -26,6 +26,7 @@ __all__ = [
     "NAMESPACE",
     "GraphOptions",
     "config_path",
+    "graph_environment",
     "graph_processes",
     "load_params_file",
     "make_run_dir",
@@ -133,6 +134,33 @@ def config_path(relative: str) -> Path:
     raise FileNotFoundError(
         f"config file {relative!r} not found in: {', '.join(str(c) for c in candidates)}"
     )
+
+
+#: Environment variables through which a user chooses Fast DDS XML profiles; either one set
+#: means the user's profiles are used and flexlink's is not.
+FASTDDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+#: RMW implementations that read :data:`FASTDDS_PROFILE_VARIABLES` (unset: the Jazzy default).
+FASTDDS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+
+
+def graph_environment(base: Mapping[str, str]) -> dict[str, str]:
+    """Return ``base`` plus the middleware settings every process of the graph runs with.
+
+    That is the Fast DDS transport profile ``config/fastdds.xml`` (a deeper shared-memory queue,
+    so that a descheduled recorder loses no ticks; see the file), through
+    ``FASTRTPS_DEFAULT_PROFILES_FILE``. Nothing is added when the user has chosen Fast DDS
+    profiles already, or runs another RMW implementation. ``flexlink up``, ``sim.launch.py``,
+    the tests and the benches all use it, so every participant of a domain creates its
+    shared-memory ports with the same size.
+    """
+    env = dict(base)
+    if any(env.get(name) for name in FASTDDS_PROFILE_VARIABLES):
+        return env
+    if env.get("RMW_IMPLEMENTATION", "") not in FASTDDS_RMWS:
+        return env
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_path("fastdds.xml"))
+    return env
 
 
 def load_params_file(path: Path) -> dict[str, dict[str, Any]]:

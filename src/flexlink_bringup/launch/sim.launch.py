@@ -9,11 +9,16 @@ Arguments: ``mode`` (realtime|lockstep), ``model`` (amm|fem), ``preset`` (link1|
 ``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver), ``view`` (true|false).
 The graph waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episode``), like
 ``flexlink up --forever``. When the plant, amplifier or controller exits, the whole launch shuts
-down (no half graph left running).
+down (no half graph left running). The nodes run with the middleware settings of ``flexlink up``
+(``flexlink_bringup.graph.graph_environment``: the Fast DDS transport profile
+``config/fastdds.xml``, unless you chose Fast DDS profiles yourself).
 """
 
+import os
+
+from flexlink_bringup.graph import graph_environment
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, Shutdown
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
@@ -144,4 +149,9 @@ def generate_launch_description() -> LaunchDescription:
             condition=IfCondition(LaunchConfiguration("view")),
         ),
     ]
-    return LaunchDescription([*args, *nodes])
+    middleware = [
+        SetEnvironmentVariable(name, value)
+        for name, value in graph_environment(os.environ).items()
+        if os.environ.get(name) != value
+    ]
+    return LaunchDescription([*args, *middleware, *nodes])

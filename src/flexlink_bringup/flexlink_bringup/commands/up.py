@@ -26,6 +26,7 @@ from typing import Any
 
 from flexlink_bringup.graph import (
     GraphOptions,
+    graph_environment,
     graph_processes,
     make_run_dir,
     params_files,
@@ -170,14 +171,15 @@ def main(args: argparse.Namespace) -> int:
         params_dir = Path(tempfile.mkdtemp(prefix="flexlink-up-"))
     overrides = write_overrides(opts, params_dir / "overrides.yaml")
     files = params_files(opts, overrides)
-    env = dict(os.environ)
+    # The children and this process's own participant (the episode client) run with the same
+    # middleware settings (graph_environment: the Fast DDS transport profile).
+    os.environ.update(graph_environment(os.environ))
     if args.domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(args.domain_id)
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    env = dict(os.environ)
     specs = graph_processes(opts, files)
     from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
 
-    if args.domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     others = running_graph_nodes(domain_id=args.domain_id)
     if others:
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
