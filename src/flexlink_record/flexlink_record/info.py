@@ -7,6 +7,11 @@ missed tick is a tick index inside an episode's range that never arrived; a tick
 back by at most ``RESEND_WINDOW`` is a resent reading (a duplicate), not a new episode. Other
 topics get a timing check: an interval longer than ``gap_factor`` times the median interval is a
 gap.
+
+Messages the recorder was told were lost in the middleware (they never reached its queues, so no
+tick check can tell them from ticks never sent) come from the bag's MCAP Metadata record
+``flexlink_lost_messages`` (:data:`LOST_METADATA_NAME`), written when the recorder closes the
+bag; a bag without it (a recovered bag, another writer) shows ``None``: not counted.
 Pure library.
 """
 
@@ -22,17 +27,23 @@ import numpy as np
 from flexlink_record.reader import BagReader
 
 __all__ = [
+    "LOST_METADATA_NAME",
     "RESEND_WINDOW",
     "BagInfo",
     "TopicStats",
     "bag_info",
     "episode_starts",
     "format_info",
+    "lost_counts",
     "read_tick",
     "tick_layout",
 ]
 
 _MAX_GAPS = 20
+
+#: MCAP Metadata record with the recorder's per-topic count of messages lost in the middleware:
+#: topic -> decimal count, every recorded topic (0 too); written by the recorder at close.
+LOST_METADATA_NAME = "flexlink_lost_messages"
 
 
 def tick_layout(msgdef: str) -> bool:
@@ -101,6 +112,9 @@ class TopicStats:
         length_ns]`` of long intervals (at most 20 listed).
     timing_gaps : int
         Intervals longer than ``gap_factor`` x the median (other topics).
+    lost_in_middleware : int or None
+        Messages the middleware told the recorder were lost before its queue (record
+        ``flexlink_lost_messages``); None when the bag has no count for the topic.
     """
 
     name: str
@@ -117,6 +131,7 @@ class TopicStats:
     duplicate_ticks: int = 0
     gaps: list[list[int]] = field(default_factory=list)
     timing_gaps: int = 0
+    lost_in_middleware: int | None = None
 
 
 @dataclass
@@ -130,6 +145,8 @@ class BagInfo:
     message_count: int
     topics: list[TopicStats]
     run_metadata: dict[str, Any]
+    #: Sum of the topics' ``lost_in_middleware``; None when the bag has no such record.
+    lost_in_middleware: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict (NaN rates become None)."""
@@ -185,6 +202,23 @@ def _time_stats(stats: TopicStats, times: np.ndarray, gap_factor: float) -> None
     stats.gaps = [[int(times[j]), int(dt[j])] for j in long[:_MAX_GAPS]]
 
 
+def lost_counts(records: dict[str, dict[str, str]]) -> dict[str, int] | None:
+    """Return the recorder's lost-message counts (record ``flexlink_lost_messages``) or None.
+
+    ``records`` is :meth:`BagReader.metadata_records`; entries that are not a count are skipped.
+    """
+    raw = records.get(LOST_METADATA_NAME)
+    if raw is None:
+        return None
+    out: dict[str, int] = {}
+    for topic, value in raw.items():
+        try:
+            out[topic] = int(value)
+        except ValueError:
+            continue
+    return out
+
+
 def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
     """Read a bag and summarise it (one pass over the messages).
 
@@ -201,6 +235,7 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
         tick_topics = {n for n, t in reader.topics.items() if tick_layout(t.msgdef)}
         times: dict[str, list[int]] = {n: [] for n in reader.topics}
         ticks: dict[str, list[int]] = {n: [] for n in tick_topics}
+        lost = lost_counts(reader.metadata_records())
         for message in reader.messages():
             times[message.topic].append(message.log_time_ns)
             if message.topic in tick_topics:
@@ -216,6 +251,7 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
                 reliability=str(qos.get("reliability", "")),
                 durability=str(qos.get("durability", "")),
                 per_tick=name in tick_topics,
+                lost_in_middleware=None if lost is None else lost.get(name),
             )
             if t.size:
                 stats.first_ns, stats.last_ns = int(t[0]), int(t[-1])
@@ -234,6 +270,7 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
             reader.message_count,
             topics,
             reader.run_metadata(),
+            None if lost is None else sum(lost.values()),
         )
 
 
@@ -247,6 +284,10 @@ def format_info(info: BagInfo) -> str:
     if info.run_metadata:
         keys = ", ".join(sorted(info.run_metadata))
         lines.append(f"run:       {keys}")
+    if info.lost_in_middleware is None:
+        lines.append("lost:      not counted (no recorder count in the bag)")
+    else:
+        lines.append(f"lost:      {info.lost_in_middleware} in the middleware (recorder's count)")
     width = max([len(t.name) for t in info.topics] + [5])
     twidth = max([len(t.msgtype) for t in info.topics] + [4])
     lines.append("")
@@ -263,5 +304,7 @@ def format_info(info: BagInfo) -> str:
                 )
         else:
             gap = f"{t.timing_gaps} long intervals" if t.count > 2 else "-"
+        if t.lost_in_middleware:
+            gap += f"; {t.lost_in_middleware} lost in the middleware"
         lines.append(f"{t.name:<{width}}  {t.msgtype:<{twidth}}  {t.count:>8}  {rate}  {gap}")
     return "\n".join(lines)
