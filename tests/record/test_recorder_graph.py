@@ -1,7 +1,12 @@
-"""The recorder node in a real rclpy graph: counts, late topics, metadata, SIGINT, SIGKILL."""
+"""The recorder node in a real rclpy graph: counts, late topics, metadata, SIGINT, SIGKILL.
+
+Also the middleware's losses: a recorder stopped with SIGSTOP under a burst loses messages in
+Fast DDS's shared-memory transport, and counts and reports exactly those (message-lost events).
+"""
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from pathlib import Path
@@ -9,20 +14,27 @@ from pathlib import Path
 import pytest
 import yaml
 from conftest import NS, spin_until
-from flexlink_record.info import read_tick
+from flexlink_record.info import LOST_METADATA_NAME, bag_info, format_info, read_tick
 from flexlink_record.reader import BagReader
+from flexlink_record.recorder_node import RecorderNode
 from flexlink_record.recover import recover_bag
 from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
 from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
 
 pytestmark = pytest.mark.graph
+
+
+def _log(recorder: object) -> str:
+    """The recorder's output so far (also after ``stop``, which closes the log file)."""
+    return recorder.log_path.read_text(errors="replace")  # type: ignore[attr-defined]
 
 
 def _deadline_publish(count: int, period_s: float, publish: object) -> list[float]:
@@ -81,7 +93,7 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     for k in range(7):
         late.publish(String(data=f"late {k}"))
     spin_until(node, executor, lambda: False, 1.0)  # serve the parameter services, let it drain
-    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    assert recorder.stop(signal.SIGINT) == 0, _log(recorder)
     executor.remove_node(node)
     node.destroy_node()
 
@@ -109,6 +121,15 @@ def test_recorded_episode_has_every_message_and_the_run_metadata(
     assert '"kp": 17.9569' in params[f"{NS}/plant_stub"]
     assert qos["reliability"] == "best_effort"
     assert (bag / "metadata.yaml").exists()
+    # nothing lost, and the bag says so: a count of 0 for every recorded topic
+    with BagReader(bag) as reader:
+        lost = reader.metadata_records()[LOST_METADATA_NAME]
+    assert lost == {topic: "0" for topic in counts}, lost
+    info = bag_info(bag)
+    assert info.lost_in_middleware == 0
+    assert {t.name: t.lost_in_middleware for t in info.topics} == {t: 0 for t in counts}
+    out = _log(recorder)
+    assert "messages lost in the middleware: none" in out, out
 
 
 def _killed_recording(
@@ -187,3 +208,144 @@ def test_recorder_refuses_an_existing_bag(tmp_path: Path, start_node: object) ->
     )
     assert recorder.proc.wait(timeout=30) == 2
     assert "refusing to overwrite" in recorder.output()
+
+
+#: The burst sent to a stopped recorder: more than a Fast DDS shared-memory port queue holds
+#: (512 by default, 8192 with config/fastdds.xml) and more than its segment (512 KB / 4 MB).
+BURST = 20000
+WARMUP = 10  # sent and received before the stop: Fast DDS counts a loss from the gap after the
+TRAILER = 20  # last message it received, up to the next one it receives: both are needed
+
+
+def test_messages_lost_in_the_middleware_are_counted_and_reported(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    """A stopped recorder loses most of a burst before its queue; it counts exactly those."""
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
+        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*']",
+        "-p", "queue_depth:=100000",  # the reader queue is not where messages are lost here
+    )  # fmt: skip
+    node = Node("burst", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(node)
+    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+    assert spin_until(node, executor, lambda: enc.get_subscription_count() > 0, 20.0)
+    msg = EncoderReading()
+    sent = 0
+
+    def send(count: int, period_s: float = 0.0) -> None:
+        nonlocal sent
+        for _ in range(count):
+            msg.tick = sent
+            enc.publish(msg)
+            sent += 1
+            if period_s:
+                time.sleep(period_s)
+
+    send(WARMUP, 0.002)
+    time.sleep(0.5)  # received: the reader knows where the writer's sequence numbers are
+    os.kill(recorder.proc.pid, signal.SIGSTOP)
+    try:
+        send(BURST)
+    finally:
+        os.kill(recorder.proc.pid, signal.SIGCONT)
+    time.sleep(0.5)  # the recorder takes what its transport still holds
+    send(TRAILER, 0.002)  # the first one shows the middleware the gap
+    time.sleep(1.0)  # > the housekeeping period that runs the event callbacks
+    assert recorder.stop(signal.SIGINT) == 0, _log(recorder)
+    executor.remove_node(node)
+    node.destroy_node()
+
+    bag = tmp_path / "bag"
+    topic = f"{NS}/encoder"
+    with BagReader(bag) as reader:
+        ticks = [read_tick(m.data)[0] for m in reader.messages([topic])]
+        lost_record = reader.metadata_records()[LOST_METADATA_NAME]
+    lost = int(lost_record[topic])
+    print(f"sent {sent}, recorded {len(ticks)}, lost {lost}")  # the measurement (pytest -s)
+    assert sorted(set(ticks)) == ticks, "in order, no duplicates"
+    assert ticks[:WARMUP] == list(range(WARMUP)) and ticks[-1] == sent - 1
+    assert lost > 0, "the burst overflowed the middleware: the loss must have been counted"
+    assert len(ticks) + lost == sent, (
+        len(ticks),
+        lost,
+        sent,
+    )  # every message: in the bag or counted
+    info = bag_info(bag)
+    stats = next(t for t in info.topics if t.name == topic)
+    assert stats.lost_in_middleware == lost == stats.missed_ticks
+    assert info.lost_in_middleware == lost
+    assert f"{lost} lost in the middleware" in format_info(info)
+    assert info.as_dict()["topics"][0]["lost_in_middleware"] == lost
+    out = _log(recorder)
+    assert f"{topic}: the middleware lost" in out and "Known limits" in out, out
+    assert f"{lost} message(s) lost in the middleware, not in the bag: {topic} {lost}" in out, out
+
+
+def test_a_publisher_with_incompatible_qos_is_reported(
+    tmp_path: Path, rclpy_context: object, start_node: object
+) -> None:
+    """rclpy's default incompatible-QoS warning runs for a recorded topic (its event handler)."""
+    recorder = start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
+        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*']",
+    )  # fmt: skip
+    node = Node("qos_stub", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(node)
+    latched = node.create_publisher(Setpoint, "setpoint", LATCHED_QOS)  # recorded reliable
+    assert spin_until(node, executor, lambda: latched.get_subscription_count() > 0, 20.0)
+    node.create_publisher(Setpoint, "setpoint", SENSOR_QOS)  # best effort: cannot match it
+    expected = f"New publisher discovered on topic '{NS}/setpoint', offering incompatible QoS"
+    assert spin_until(node, executor, lambda: expected in recorder.output(), 10.0), (
+        recorder.output()
+    )
+    assert recorder.stop(signal.SIGINT) == 0, _log(recorder)
+    executor.remove_node(node)
+    node.destroy_node()
+
+
+def test_close_counts_losses_signalled_after_the_last_housekeeping_pass(
+    tmp_path: Path, rclpy_context: object
+) -> None:
+    """close(executor) takes the message-lost events still pending before it writes the counts.
+
+    In one process, with no housekeeping pass at all: the recorder's reader history holds at
+    most ``max_samples`` messages (Fast DDS's default 5000, less than ``queue_depth`` here), the
+    ones refused beyond it are counted lost when the next message is accepted.
+    """
+    overrides = {
+        "output_dir": str(tmp_path), "bag_name": "bag", "include": [f"{NS}/*"],
+        "parameter_namespace": "", "queue_depth": 100000,
+    }  # fmt: skip
+    recorder = RecorderNode(
+        context=rclpy_context,
+        parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+    )
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(recorder)
+    node = Node("inproc", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
+    enc = node.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
+    end = time.monotonic() + 10.0
+    while not enc.get_subscription_count() and time.monotonic() < end:
+        recorder.discover()
+        time.sleep(0.05)
+    assert enc.get_subscription_count() == 1
+    sent = 0
+    for burst in (10, 8000, 1):  # received; more than the history holds; shows the gap
+        for _ in range(burst):
+            enc.publish(EncoderReading(tick=sent))
+            sent += 1
+        recorder.drain()
+    assert recorder.lost_counts() == {f"{NS}/encoder": 0}, "no executor pass yet"
+    recorder.close(executor)
+    executor.remove_node(recorder)
+    recorder.destroy_node()
+    node.destroy_node()
+    info = bag_info(tmp_path / "bag")
+    (stats,) = info.topics
+    assert stats.lost_in_middleware is not None and stats.lost_in_middleware > 0
+    assert stats.count + stats.lost_in_middleware == sent, (stats.count, sent)

@@ -17,6 +17,12 @@ deadlines run on a ``SingleThreadedExecutor`` between drains. The run's metadata
 (``run_metadata_file`` from ``flexlink up``: preset, gains, model; software versions; the recorder's
 own parameters) goes into the MCAP Metadata record ``flexlink_run``, and the parameters of every
 node under ``parameter_namespace`` into ``flexlink_parameters``. Ctrl-C / SIGTERM finalize the bag.
+
+Messages the middleware lost before a recording queue (the QoS event "message lost", see
+:class:`LostCounter`) are counted per topic, warned about while recording, logged at the end and
+written into the bag as the MCAP Metadata record ``flexlink_lost_messages`` (topic -> count, also
+0), which ``flexlink bag info`` shows. A bag without that record (a recovered one) was not
+counted.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import json
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -42,7 +48,14 @@ from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.callback_groups import CallbackGroup
 from rclpy.client import Client
+from rclpy.event_handler import (
+    EventHandler,
+    QoSMessageLostInfo,
+    SubscriptionEventCallbacks,
+    UnsupportedEventTypeError,
+)
 from rclpy.executors import (
+    Executor,
     ExternalShutdownException,
     ShutdownException,
     SingleThreadedExecutor,
@@ -53,6 +66,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from flexlink_record.errors import BagError
+from flexlink_record.info import LOST_METADATA_NAME
 from flexlink_record.metadata import INFINITE_DURATION
 from flexlink_record.recording import (
     DEFAULT_EXCLUDE,
@@ -65,7 +79,15 @@ from flexlink_record.recording import (
 )
 from flexlink_record.writer import BagWriter, WriterOptions
 
-__all__ = ["RECORDER_PARAMS", "DrainedGroup", "RecorderNode", "main", "qos_to_dict"]
+__all__ = [
+    "LOST_WARNING_PERIOD_S",
+    "RECORDER_PARAMS",
+    "DrainedGroup",
+    "LostCounter",
+    "RecorderNode",
+    "main",
+    "qos_to_dict",
+]
 
 #: The recorder's parameters (one declaration: node, docs and tests read it).
 RECORDER_PARAMS: tuple[ParamSpec, ...] = (
@@ -109,6 +131,10 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
 #: parameter queries) gets a pass [s]; a SingleThreadedExecutor pass costs ~1 ms of CPU here.
 HOUSEKEEPING_PERIOD_S = 0.1
 
+#: At most one "messages lost" warning per topic in this many seconds [s]; the next one gives
+#: the messages lost since the last, and :meth:`RecorderNode.close` logs every topic's total.
+LOST_WARNING_PERIOD_S = 1.0
+
 _POLICY = {
     "reliable": ReliabilityPolicy.RELIABLE,
     "best_effort": ReliabilityPolicy.BEST_EFFORT,
@@ -150,23 +176,70 @@ def _import_type(msgtype: str) -> Any:
 
 
 class DrainedGroup(CallbackGroup):
-    """A callback group that no executor runs: its subscriptions are drained by their owner.
+    """A callback group whose subscriptions no executor runs: they are drained by their owner.
 
     Executors only wait on entities whose group ``can_execute`` them, so a subscription here
     never wakes an executor; its messages wait in the middleware queue until taken.
+
+    rclpy puts a subscription's QoS event handlers (:class:`~rclpy.event_handler.EventHandler`:
+    message lost, incompatible QoS, incompatible type, ...) in the subscription's group. Those
+    this group lets the executor that has the node run, as a reentrant group would: they are
+    rare, cheap, and the only way the middleware reports a lost message or a publisher that
+    cannot match. (When this group refused every entity, rclpy's default "offering incompatible
+    QoS" warning never ran for a recorded topic either.)
     """
 
     def can_execute(self, entity: Any) -> bool:
-        """Never: no executor waits on or runs this group's entities."""
-        return False
+        """Only the group's event handlers; never a subscription."""
+        return isinstance(entity, EventHandler)
 
     def beginning_execution(self, entity: Any) -> bool:
-        """Never (see :meth:`can_execute`)."""
-        return False
+        """As :meth:`can_execute` (event handlers may run concurrently: no state is shared)."""
+        return isinstance(entity, EventHandler)
 
     def ending_execution(self, entity: Any) -> None:
         """Nothing to release."""
         return None
+
+
+class LostCounter:
+    """Messages of one recorded topic that the middleware reported lost (its message-lost event).
+
+    Called by the topic's ``message_lost`` event handler with rmw's ``rmw_message_lost_status_t``;
+    :attr:`total` is the middleware's running total (``total_count``) for this subscription.
+    With Fast DDS (rmw_fastrtps_cpp) a message counts as lost when a later message of the same
+    publisher arrives and the sequence numbers between them never did: dropped in the
+    shared-memory transport (a full port queue or segment while the recorder is descheduled),
+    lost on the network, or refused by a full reader history (its ``max_samples`` resource
+    limit, 5000 by default, which caps ``queue_depth``). Not counted: messages that a full
+    ``KEEP_LAST`` queue replaced (``queue_depth`` <= 5000: the oldest waiting message is dropped
+    silently), the last messages of a publisher when nothing follows them, messages sent before
+    the recorder's subscription matched, and messages of a publisher that never matched
+    (incompatible QoS: rclpy's warning is logged instead).
+
+    A warning is logged when the total grows, at most once per ``LOST_WARNING_PERIOD_S``.
+    """
+
+    def __init__(self, topic: str, warn: Callable[[str], Any]) -> None:
+        self.topic = topic
+        self.total = 0
+        self._warn = warn
+        self._warned_total = 0
+        self._warned_at = -float("inf")
+
+    def __call__(self, status: QoSMessageLostInfo) -> None:
+        """Take the middleware's status; warn when messages were lost since the last warning."""
+        self.total = max(self.total, int(status.total_count))
+        now = time.monotonic()
+        if self.total > self._warned_total and now - self._warned_at >= LOST_WARNING_PERIOD_S:
+            new = self.total - self._warned_total
+            self._warn(
+                f"{self.topic}: the middleware lost {new} message(s) before the recording queue "
+                f"({self.total} on this topic so far); they are not in the bag "
+                '(docs/recording.md, "Known limits")'
+            )
+            self._warned_total = self.total
+            self._warned_at = now
 
 
 class RecorderNode(Node):
@@ -193,6 +266,8 @@ class RecorderNode(Node):
         self.failed: str | None = None
         self._subs: dict[str, Any] = {}
         self._drained = DrainedGroup()
+        # messages lost in the middleware, per recorded topic (None: the rmw cannot count them)
+        self._lost: dict[str, LostCounter | None] = {}
         # (subscription handle, message type, channel id) of every recorded topic
         self._queues: list[tuple[Any, Any, int]] = []
         # messages taken in the last drain but received after it began: written next time, so
@@ -301,13 +376,32 @@ class RecorderNode(Node):
                 reliability=_POLICY[reliability],
                 durability=_POLICY[durability],
             )
-            sub = self.create_subscription(
-                msg_class, topic, _never_called, qos, callback_group=self._drained, raw=True
-            )
+            sub = self._subscribe(topic, msg_class, qos)
             self._subs[topic] = sub
             self._queues.append((sub.handle, sub.msg_type, channel_id))
             self.get_logger().debug(f"recording {topic} [{msgtype}] {reliability}/{durability}")
         self._query_parameters()
+
+    def _subscribe(self, topic: str, msg_class: Any, qos: QoSProfile) -> Any:
+        """Create the raw, drained subscription of ``topic`` with a message-lost counter."""
+        counter = LostCounter(topic, self.get_logger().warning)
+        try:
+            sub = self.create_subscription(
+                msg_class, topic, _never_called, qos, callback_group=self._drained, raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=counter),
+            )  # fmt: skip
+        except UnsupportedEventTypeError:  # an rmw without the message-lost event
+            self.get_logger().warning(f"{topic}: the middleware cannot count lost messages")
+            self._lost[topic] = None
+            return self.create_subscription(
+                msg_class, topic, _never_called, qos, callback_group=self._drained, raw=True
+            )
+        self._lost[topic] = counter
+        return sub
+
+    def lost_counts(self) -> dict[str, int]:
+        """Return the messages lost in the middleware so far per counted topic (see LostCounter)."""
+        return {t: c.total for t, c in self._lost.items() if c is not None}
 
     def _query_parameters(self) -> None:
         space = self.params["parameter_namespace"].rstrip("/")
@@ -358,13 +452,31 @@ class RecorderNode(Node):
             self._fail(str(exc))
 
     # -- shutdown --------------------------------------------------------------------------
-    def close(self) -> None:
-        """Finalize the bag (idempotent); logs the per-topic counts."""
+    def close(self, executor: Executor | None = None) -> None:
+        """Finalize the bag (idempotent); logs the per-topic counts and the messages lost.
+
+        ``executor`` (the housekeeping executor, with this node still in it) gets one more pass
+        without waiting after the last drain, so message-lost events already signalled are
+        counted. The lost counts go into the MCAP Metadata record ``flexlink_lost_messages``
+        (topic -> count, every counted topic, 0 included) and ``metadata.yaml`` ``custom_data``.
+        """
         if self.writer.closed:
             return
         if self.failed is None:
             self.drain()
             self.flush_held()
+        if executor is not None:
+            try:  # each counted topic has 3 event handlers; the rest are parameter replies
+                _run_ready_callbacks(executor, limit=16 + 4 * len(self._lost))
+            except Exception as exc:  # the bag is finalized whatever a callback did
+                self.get_logger().warning(f"last message-lost events not taken: {exc!r}")
+        lost = self.lost_counts()
+        if not self.writer.closed:
+            try:
+                self.writer.add_metadata(LOST_METADATA_NAME, {t: str(n) for t, n in lost.items()})
+            except BagError as exc:
+                self._fail(str(exc))
+            self.writer.custom_data[LOST_METADATA_NAME] = json.dumps(lost, sort_keys=True)
         if self._node_params:
             self.writer.custom_data["flexlink_parameters"] = json.dumps(
                 self._node_params, sort_keys=True, default=str
@@ -377,6 +489,21 @@ class RecorderNode(Node):
         self.get_logger().info(
             f"bag {self.bag_path} closed: {sum(counts.values())} messages on {len(counts)} topics"
         )
+        self._log_lost(lost)
+
+    def _log_lost(self, lost: dict[str, int]) -> None:
+        """Log the per-topic lost totals: a warning when any, else one info line."""
+        if not lost:
+            return
+        listed = ", ".join(f"{t} {n}" for t, n in sorted(lost.items()))
+        total = sum(lost.values())
+        if total:
+            self.get_logger().warning(
+                f"{total} message(s) lost in the middleware, not in the bag: {listed} "
+                '(docs/recording.md, "Known limits")'
+            )
+        else:
+            self.get_logger().info(f"messages lost in the middleware: none ({listed})")
 
     def destroy_node(self) -> None:
         """Finalize the bag, then destroy the node."""
@@ -390,7 +517,7 @@ def main(args: Sequence[str] | None = None) -> int:
         return _record(stop)
 
 
-def _run_ready_callbacks(executor: SingleThreadedExecutor, limit: int = 16) -> None:
+def _run_ready_callbacks(executor: Executor, limit: int = 16) -> None:
     """Run the callbacks that are ready now (at most ``limit``), without waiting."""
     for _ in range(limit):
         try:
@@ -445,6 +572,7 @@ def _record(stop: threading.Event) -> int:
     finally:
         if node is not None:
             if executor is not None:
+                node.close(executor)  # with the node still in it: the last message-lost events
                 executor.remove_node(node)
             node.destroy_node()
             if node.failed is not None:
