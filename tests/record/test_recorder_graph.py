@@ -7,6 +7,7 @@ Fast DDS's shared-memory transport, and counts and reports exactly those (messag
 from __future__ import annotations
 
 import os
+import re
 import signal
 import time
 from pathlib import Path
@@ -16,7 +17,7 @@ import yaml
 from conftest import NS, spin_until
 from flexlink_record.info import LOST_METADATA_NAME, bag_info, format_info, read_tick
 from flexlink_record.reader import BagReader
-from flexlink_record.recorder_node import RecorderNode
+from flexlink_record.recorder_node import LOST_WARNING_PERIOD_S, RecorderNode
 from flexlink_record.recover import recover_bag
 from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from mcap.reader import make_reader
@@ -253,7 +254,9 @@ def test_messages_lost_in_the_middleware_are_counted_and_reported(
         os.kill(recorder.proc.pid, signal.SIGCONT)
     time.sleep(0.5)  # the recorder takes what its transport still holds
     send(TRAILER, 0.002)  # the first one shows the middleware the gap
-    time.sleep(1.0)  # > the housekeeping period that runs the event callbacks
+    # the event callbacks run every housekeeping pass (0.1 s); a loss within a second of the
+    # last warning is warned about once the second is over
+    time.sleep(1.0 + LOST_WARNING_PERIOD_S)
     assert recorder.stop(signal.SIGINT) == 0, _log(recorder)
     executor.remove_node(node)
     node.destroy_node()
@@ -280,7 +283,8 @@ def test_messages_lost_in_the_middleware_are_counted_and_reported(
     assert f"{lost} lost in the middleware" in format_info(info)
     assert info.as_dict()["topics"][0]["lost_in_middleware"] == lost
     out = _log(recorder)
-    assert f"{topic}: the middleware lost" in out and "Known limits" in out, out
+    warned = [int(n) for n in re.findall(f"{topic}: the middleware lost ([0-9]+) message", out)]
+    assert sum(warned) == lost and "Known limits" in out, out  # while recording, rate-limited
     assert f"{lost} message(s) lost in the middleware, not in the bag: {topic} {lost}" in out, out
 
 

@@ -217,7 +217,9 @@ class LostCounter:
     the recorder's subscription matched, and messages of a publisher that never matched
     (incompatible QoS: rclpy's warning is logged instead).
 
-    A warning is logged when the total grows, at most once per ``LOST_WARNING_PERIOD_S``.
+    A warning is logged when the total grows, at most once per ``LOST_WARNING_PERIOD_S``; losses
+    that come sooner are warned about by a later :meth:`warn_if_due` (the recorder's loop calls
+    it every housekeeping pass).
     """
 
     def __init__(self, topic: str, warn: Callable[[str], Any]) -> None:
@@ -230,6 +232,10 @@ class LostCounter:
     def __call__(self, status: QoSMessageLostInfo) -> None:
         """Take the middleware's status; warn when messages were lost since the last warning."""
         self.total = max(self.total, int(status.total_count))
+        self.warn_if_due()
+
+    def warn_if_due(self) -> None:
+        """Warn of the messages lost since the last warning, unless it was too recent."""
         now = time.monotonic()
         if self.total > self._warned_total and now - self._warned_at >= LOST_WARNING_PERIOD_S:
             new = self.total - self._warned_total
@@ -399,6 +405,12 @@ class RecorderNode(Node):
         self._lost[topic] = counter
         return sub
 
+    def warn_lost(self) -> None:
+        """Warn of losses held back by the rate limit (see :meth:`LostCounter.warn_if_due`)."""
+        for counter in self._lost.values():
+            if counter is not None:
+                counter.warn_if_due()
+
     def lost_counts(self) -> dict[str, int]:
         """Return the messages lost in the middleware so far per counted topic (see LostCounter)."""
         return {t: c.total for t, c in self._lost.items() if c is not None}
@@ -554,6 +566,7 @@ def _record(stop: threading.Event) -> int:
                 next_discovery = now + discovery_period
             if now >= next_housekeeping:
                 _run_ready_callbacks(executor)
+                node.warn_lost()
                 next_housekeeping = now + HOUSEKEEPING_PERIOD_S
             delay = next_drain - time.monotonic()
             if delay > 0.0:
