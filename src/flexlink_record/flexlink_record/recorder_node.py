@@ -114,7 +114,9 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec("min_free_bytes", 64 << 20, "Refuse to start with less free disk space [bytes]",
               0, 1 << 50, read_only=True),
-    ParamSpec("queue_depth", 1000, "Depth of each recording subscription's queue [messages]",
+    ParamSpec("queue_depth", 1000,
+              "Depth of each recording subscription's queue [messages]; Fast DDS holds at most "
+              "5000 (its max_samples), and counts what a fuller queue refuses as lost",
               1, 100000, read_only=True),
     ParamSpec("run_metadata_file", "",
               "YAML/JSON mapping stored as run metadata (preset, gains, model); empty: none",
