@@ -15,10 +15,10 @@
   304 ticks of a 0.15 s stall; this profile loses none of a 0.3 s stall and about 140 of 0.6 s.
 
   Costs: each participant maps a 4 MB segment (was 512 KB) and each receive port holds 8192
-  descriptors (about 800 KB, was 52 KB), in /dev/shm. A port keeps the size it was created with
-  while it exists: a process started without this profile on the same ROS domain may have
-  created it (Fast DDS removes ports when their last user closes them, or when they are found
-  broken after a crash).
+  descriptors (its file in /dev/shm is about 200 KB, was 52 KB). Fast DDS sizes a port when it
+  creates it and removes it when its last user closes it (after a crash, when another process
+  finds it broken): mixing processes with and without this profile on one ROS domain can leave
+  some ports at the default size.
 
   Discovery settings (ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS) are applied by the rmw on
   top of this profile and work as usual.
