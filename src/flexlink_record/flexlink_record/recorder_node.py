@@ -115,8 +115,9 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("min_free_bytes", 64 << 20, "Refuse to start with less free disk space [bytes]",
               0, 1 << 50, read_only=True),
     ParamSpec("queue_depth", 1000,
-              "Depth of each recording subscription's queue [messages]; Fast DDS holds at most "
-              "5000 (its max_samples), and counts what a fuller queue refuses as lost",
+              "Depth of each recording subscription's queue [messages]; a full queue drops its "
+              "oldest message uncounted. Fast DDS holds at most 5000 (max_samples): with a "
+              "larger depth, the messages refused beyond 5000 are counted as lost",
               1, 100000, read_only=True),
     ParamSpec("run_metadata_file", "",
               "YAML/JSON mapping stored as run metadata (preset, gains, model); empty: none",
