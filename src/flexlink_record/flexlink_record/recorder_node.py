@@ -210,15 +210,16 @@ class LostCounter:
 
     Called by the topic's ``message_lost`` event handler with rmw's ``rmw_message_lost_status_t``;
     :attr:`total` is the middleware's running total (``total_count``) for this subscription.
-    With Fast DDS (rmw_fastrtps_cpp) a message counts as lost when a later message of the same
-    publisher arrives and the sequence numbers between them never did: dropped in the
+    With Fast DDS (rmw_fastrtps_cpp, 2.14) a message counts as lost when a later message of the
+    same publisher arrives and the sequence numbers between them never did: dropped in the
     shared-memory transport (a full port queue or segment while the recorder is descheduled),
-    lost on the network, or refused by a full reader history (its ``max_samples`` resource
-    limit, 5000 by default, which caps ``queue_depth``). Not counted: messages that a full
+    lost on the network, refused by a full reader history (its ``max_samples`` resource limit,
+    5000 by default, which caps ``queue_depth``), or, on a reliable topic, no longer kept by
+    the publisher when the recorder asked for it. Not counted: messages that a full
     ``KEEP_LAST`` queue replaced (``queue_depth`` <= 5000: the oldest waiting message is dropped
-    silently), the last messages of a publisher when nothing follows them, messages sent before
-    the recorder's subscription matched, and messages of a publisher that never matched
-    (incompatible QoS: rclpy's warning is logged instead).
+    silently), a publisher's last messages when none follows them, its first ones when none
+    had arrived before them, messages sent before the recorder's subscription matched, and the
+    messages of a publisher that never matched (incompatible QoS: rclpy's warning says so).
 
     A warning is logged when the total grows, at most once per ``LOST_WARNING_PERIOD_S``; losses
     that come sooner are warned about by a later :meth:`warn_if_due` (the recorder's loop calls
