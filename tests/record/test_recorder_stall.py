@@ -7,8 +7,13 @@ topic, before any reader queue (docs/recording.md, "Known limits"). ``flexlink u
 graph with the transport profile ``config/fastdds.xml``. Here the recorder is stopped with
 SIGSTOP for ``STALL_S`` in the middle of a real ``flexlink up`` lockstep episode.
 
-Without the profile this test loses 150-300 ticks on this machine (measured with
-``FASTRTPS_DEFAULT_PROFILES_FILE`` pointing at an empty profile file).
+Without the profile the short stall loses 150-300 ticks on this machine (measured with
+``FASTRTPS_DEFAULT_PROFILES_FILE`` pointing at an empty profile file). A long stall loses ticks
+with the profile too, and then the bag says exactly how many (the recorder's count of messages
+the middleware lost; it fails when the recorder's message-lost events never run). With the old
+``queue_depth`` of 1000 one 1.0 s stall also left 18-51 missed ticks uncounted on three topics
+(replaced in a full reader queue after the recorder resumed); that depends on how fast the
+recorder drains after SIGCONT, and this test does not reliably catch it.
 """
 
 from __future__ import annotations
@@ -25,15 +30,14 @@ import psutil
 import pytest
 from conftest import executable
 from flexlink_bringup.episode import EpisodeClient
-from flexlink_record.info import bag_info
+from flexlink_record.info import TopicStats, bag_info
 from rclpy.executors import SingleThreadedExecutor
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-DURATION_S = 3.0
 STALL_AFTER_S = 0.3  # after the episode's start [s]
-STALL_S = 0.15  # ~400 ticks at 2.6x real time: 3000 messages for the recorder
+PER_TICK = ("encoder", "strain_gauge", "ground_truth", "motor_voltage", "motor_drive")
 
 
 def _recorder_process(up: subprocess.Popen[str]) -> psutil.Process:
@@ -43,7 +47,10 @@ def _recorder_process(up: subprocess.Popen[str]) -> psutil.Process:
     return found[0]
 
 
-def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_context: Any) -> None:
+def _stalled_episode(
+    tmp_path: Path, rclpy_context: Any, duration_s: float, stall_s: float
+) -> dict[str, TopicStats]:
+    """Run a ``flexlink up`` lockstep episode, the recorder stopped for ``stall_s`` inside it."""
     cli = executable("flexlink_bringup", "flexlink")
     up = subprocess.Popen(
         [sys.executable, cli, "up", "--mode", "lockstep", "--gains",
@@ -67,7 +74,7 @@ def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_con
             recorder.send_signal(signal.SIGSTOP)
             stalled["stop"] = time.monotonic()
             try:
-                time.sleep(STALL_S)
+                time.sleep(stall_s)
             finally:
                 recorder.send_signal(signal.SIGCONT)
                 stalled["cont"] = time.monotonic()
@@ -75,7 +82,7 @@ def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_con
         staller = threading.Thread(target=stall)
         staller.start()
         try:
-            result = client.episode(executor, setpoint_rad=0.5, duration_s=DURATION_S)
+            result = client.episode(executor, setpoint_rad=0.5, duration_s=duration_s)
             episode_end = time.monotonic()
         finally:
             staller.join()
@@ -86,15 +93,37 @@ def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_con
         up.send_signal(signal.SIGINT)
         out, _ = up.communicate(timeout=60)
     assert up.returncode in (0, 130), out[-3000:]
-    # the stall happened inside the episode, or this test proves nothing
+    # the stall happened inside the episode, or the test proves nothing
     assert stalled["cont"] < episode_end, (stalled, episode_end)
     (run_dir,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
-    info = {t.name: t for t in bag_info(run_dir / "bag").topics}
-    ticks = round(DURATION_S * 1000)
-    losses = "\n".join(
-        f"{t.name}: {t.count} messages, {t.missed_ticks} missed" for t in info.values()
+    return {t.name: t for t in bag_info(run_dir / "bag").topics}
+
+
+def _table(info: dict[str, TopicStats]) -> str:
+    return "\n".join(
+        f"{t.name}: {t.count} messages, {t.missed_ticks} missed, {t.lost_in_middleware} lost"
+        for t in info.values()
     )
-    for topic in ("encoder", "strain_gauge", "ground_truth", "motor_voltage", "motor_drive"):
+
+
+def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_context: Any) -> None:
+    duration_s = 3.0
+    info = _stalled_episode(tmp_path, rclpy_context, duration_s, stall_s=0.15)  # ~400 ticks
+    ticks = round(duration_s * 1000)
+    for topic in PER_TICK:
         stats = info[f"/flexlink/{topic}"]
-        assert stats.missed_ticks == 0 and stats.count - stats.duplicate_ticks == ticks, losses
-    assert info["/clock"].count >= ticks, losses
+        assert stats.missed_ticks == 0, _table(info)
+        assert stats.count - stats.duplicate_ticks == ticks, _table(info)
+        assert stats.lost_in_middleware == 0, _table(info)
+    assert info["/clock"].count >= ticks, _table(info)
+
+
+def test_a_long_stall_loses_ticks_and_the_bag_counts_every_one(
+    tmp_path: Path, rclpy_context: Any
+) -> None:
+    # 1.2 s: more than the profile's 8192-message port queue holds even at 1x real time
+    info = _stalled_episode(tmp_path, rclpy_context, duration_s=8.0, stall_s=1.2)
+    assert info["/flexlink/encoder"].missed_ticks > 0, _table(info)  # the stall did lose
+    for topic in PER_TICK:
+        stats = info[f"/flexlink/{topic}"]
+        assert stats.lost_in_middleware == stats.missed_ticks, _table(info)

@@ -114,10 +114,10 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec("min_free_bytes", 64 << 20, "Refuse to start with less free disk space [bytes]",
               0, 1 << 50, read_only=True),
-    ParamSpec("queue_depth", 1000,
-              "Depth of each recording subscription's queue [messages]; a full queue drops its "
-              "oldest message uncounted. Fast DDS holds at most 5000 (max_samples): with a "
-              "larger depth, the messages refused beyond 5000 are counted as lost",
+    ParamSpec("queue_depth", 10000,
+              "Depth of each recording subscription's queue [messages]. Fast DDS holds at most "
+              "5000 (max_samples) and counts what a full queue refuses as lost; at a depth of "
+              "5000 or less a full queue drops its oldest message uncounted",
               1, 100000, read_only=True),
     ParamSpec("run_metadata_file", "",
               "YAML/JSON mapping stored as run metadata (preset, gains, model); empty: none",
