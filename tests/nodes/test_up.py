@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import psutil
 import pytest
+from flexlink_bringup.graph import config_path
 from graph_harness import GA_GAINS
 
 pytestmark = pytest.mark.graph
@@ -93,3 +98,37 @@ def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
     assert "measured (encoder + strain gauge, from the bag):" in out
     assert "Settling time (2 %)" in out and "Fitness eq. 4.2" in out
     assert list((tmp_path / "runs").glob("*/plot.png"))
+
+
+@pytest.mark.parametrize("own_profile", [False, True], ids=["default", "users-own"])
+def test_flexlink_up_gives_every_node_the_graph_middleware_profile(
+    tmp_path: Path, own_profile: bool
+) -> None:
+    """The children get config/fastdds.xml unless the user chose a Fast DDS profile file."""
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_DEFAULT_PROFILES_FILE")}
+    want = str(config_path("fastdds.xml"))
+    if own_profile:
+        mine = tmp_path / "mine.xml"
+        mine.write_text(
+            '<?xml version="1.0" encoding="UTF-8" ?>'
+            '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>'
+        )
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = want = str(mine)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "flexlink_bringup.cli", "up", "--forever", "--no-record",
+         "--quiet"],
+        cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30.0
+        kids: list[psutil.Process] = []
+        while len(kids) < 3 and time.monotonic() < deadline:
+            kids = psutil.Process(proc.pid).children(recursive=True)
+            time.sleep(0.1)
+        assert len(kids) >= 3, "flexlink up did not start plant, amplifier and controller"
+        seen = {Path(k.cmdline()[1]).name: k.environ().get("FASTRTPS_DEFAULT_PROFILES_FILE")
+                for k in kids}  # fmt: skip
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert seen == dict.fromkeys(("plant", "amplifier", "controller"), want)

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from flexlink_bringup.commands import COMMANDS
+from flexlink_bringup.graph import graph_environment
 
 
 class CommandError(RuntimeError):
@@ -44,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        # Every ROS participant of a command (up's graph and episode client, the tuner's graph
+        # backend, replay, the live plot) runs with the graph's middleware settings.
+        os.environ.update(graph_environment(os.environ))
         return int(args._main(args) or 0)
     except KeyboardInterrupt:
         return 130

@@ -26,7 +26,6 @@ from typing import Any
 
 from flexlink_bringup.graph import (
     GraphOptions,
-    graph_environment,
     graph_processes,
     make_run_dir,
     params_files,
@@ -171,9 +170,8 @@ def main(args: argparse.Namespace) -> int:
         params_dir = Path(tempfile.mkdtemp(prefix="flexlink-up-"))
     overrides = write_overrides(opts, params_dir / "overrides.yaml")
     files = params_files(opts, overrides)
-    # The children and this process's own participant (the episode client) run with the same
-    # middleware settings (graph_environment: the Fast DDS transport profile).
-    os.environ.update(graph_environment(os.environ))
+    # The children inherit the middleware settings that cli.main put into this environment
+    # (graph_environment: the Fast DDS transport profile), like this process's episode client.
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     env = dict(os.environ)
