@@ -11,6 +11,7 @@ import re
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -36,6 +37,17 @@ pytestmark = pytest.mark.graph
 def _log(recorder: object) -> str:
     """The recorder's output so far (also after ``stop``, which closes the log file)."""
     return recorder.log_path.read_text(errors="replace")  # type: ignore[attr-defined]
+
+
+def _start_recorder(start_node: object, tmp_path: Path, *params: str) -> Any:
+    """A recorder of ``NS/*`` into ``tmp_path/bag`` that discovers fast and records no parameters;
+    ``params``: more ``name:=value`` parameters."""
+    extra = [arg for param in params for arg in ("-p", param)]
+    return start_node(  # type: ignore[operator]
+        "flexlink_record", "recorder",
+        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
+        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*']", *extra,
+    )  # fmt: skip
 
 
 def _deadline_publish(count: int, period_s: float, publish: object) -> list[float]:
@@ -145,12 +157,7 @@ def _killed_recording(
 
     Returns the send times, the kill time (wall) and the ticks in the recovered bag, in order.
     """
-    recorder = start_node(  # type: ignore[operator]
-        "flexlink_record", "recorder",
-        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
-        "-p", f"chunk_duration_s:={chunk_s}", "-p", "parameter_namespace:=''",
-        "-p", f"include:=['{NS}/*']",
-    )  # fmt: skip
+    recorder = _start_recorder(start_node, tmp_path, f"chunk_duration_s:={chunk_s}")
     node = Node("killer", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
@@ -222,12 +229,8 @@ def test_messages_lost_in_the_middleware_are_counted_and_reported(
     tmp_path: Path, rclpy_context: object, start_node: object
 ) -> None:
     """A stopped recorder loses most of a burst before its queue; it counts exactly those."""
-    recorder = start_node(  # type: ignore[operator]
-        "flexlink_record", "recorder",
-        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
-        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*']",
-        "-p", "queue_depth:=100000",  # the reader queue is not where messages are lost here
-    )  # fmt: skip
+    # queue_depth: the reader queue is not where messages are lost here
+    recorder = _start_recorder(start_node, tmp_path, "queue_depth:=100000")
     node = Node("burst", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
@@ -292,11 +295,7 @@ def test_a_publisher_with_incompatible_qos_is_reported(
     tmp_path: Path, rclpy_context: object, start_node: object
 ) -> None:
     """rclpy's default incompatible-QoS warning runs for a recorded topic (its event handler)."""
-    recorder = start_node(  # type: ignore[operator]
-        "flexlink_record", "recorder",
-        "-p", f"output_dir:={tmp_path}", "-p", "bag_name:=bag", "-p", "discovery_period_s:=0.1",
-        "-p", "parameter_namespace:=''", "-p", f"include:=['{NS}/*']",
-    )  # fmt: skip
+    recorder = _start_recorder(start_node, tmp_path)
     node = Node("qos_stub", namespace=NS, context=rclpy_context)  # type: ignore[arg-type]
     executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
     executor.add_node(node)
