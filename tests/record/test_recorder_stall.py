@@ -64,7 +64,10 @@ def _stalled_episode(
     stalled: dict[str, float] = {}
     try:
         client.wait_for_graph(executor, timeout_s=120.0, need_recorder=True)
-        end = time.monotonic() + 1.0  # the recorder's new subscriptions match on its side too
+        # The recorder's new subscriptions match the publishers' side too. Under two CPU hogs
+        # one run matched motor_voltage and motor_drive only after 1.3 s (recorded from tick
+        # ~1760 on): the graph shows a subscription before its publishers have matched it.
+        end = time.monotonic() + 2.0
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         recorder = _recorder_process(up)
@@ -121,8 +124,9 @@ def test_a_recorder_stopped_mid_episode_misses_no_tick(tmp_path: Path, rclpy_con
 def test_a_long_stall_loses_ticks_and_the_bag_counts_every_one(
     tmp_path: Path, rclpy_context: Any
 ) -> None:
-    # 1.2 s: more than the profile's 8192-message port queue holds even at 1x real time
-    info = _stalled_episode(tmp_path, rclpy_context, duration_s=8.0, stall_s=1.2)
+    # 2 s: more than the profile's 8192-message port queue holds (8 messages per tick) even when
+    # a loaded machine slows the lockstep graph to 0.6x real time
+    info = _stalled_episode(tmp_path, rclpy_context, duration_s=10.0, stall_s=2.0)
     assert info["/flexlink/encoder"].missed_ticks > 0, _table(info)  # the stall did lose
     for topic in PER_TICK:
         stats = info[f"/flexlink/{topic}"]
