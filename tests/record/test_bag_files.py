@@ -258,9 +258,23 @@ def test_info_counts_missed_ticks_per_episode(tmp_path: Path) -> None:
     chat_stats = next(t for t in info.topics if t.name == "/chatter")
     assert not chat_stats.per_tick
     assert chat_stats.timing_gaps == 2  # the 30 ms hole and the pause between episodes
+    assert enc.unrecorded_start_ticks == 0
     text = format_info(info)
     assert "6 missed ticks in 2 episode(s)" in text
+    assert "before the recording began" not in text
     assert info.as_dict()["topics"][0]["name"] == "/flexlink/encoder"
+
+
+def test_info_counts_the_ticks_before_a_late_recording_began(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "bag") as bag:
+        cid = bag.add_topic("/flexlink/encoder", "flexlink_msgs/msg/EncoderReading")
+        for j in range(1760, 2000):  # an episode whose first 1760 ticks were not recorded
+            bag.write(cid, T0 + j * 1_000_000, _encoder(j))
+        for j in range(100):  # the next episode, from tick 0
+            bag.write(cid, T0 + 10**10 + j * 1_000_000, _encoder(j))
+    (enc,) = bag_info(tmp_path / "bag").topics
+    assert (enc.episodes, enc.missed_ticks, enc.unrecorded_start_ticks) == (2, 0, 1760)
+    assert "1760 ticks before the recording began" in format_info(bag_info(tmp_path / "bag"))
 
 
 def test_pure_libraries_do_not_import_rclpy() -> None:

@@ -70,7 +70,7 @@ def test_lost_counts_per_topic_in_the_text_and_the_json(tmp_path: Path) -> None:
     assert "lost" not in chat_line, "a zero count is not repeated on every line"
     data = json.loads(json.dumps(info.as_dict()))
     for topic in data["topics"]:
-        assert set(topic) == OLD_TOPIC_KEYS | {"lost_in_middleware"}
+        assert set(topic) == OLD_TOPIC_KEYS | {"lost_in_middleware", "unrecorded_start_ticks"}
     assert {t["name"]: t["lost_in_middleware"] for t in data["topics"]} == {
         "/flexlink/encoder": 12,
         "/chatter": 0,

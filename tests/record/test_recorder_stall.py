@@ -104,7 +104,8 @@ def _stalled_episode(
 
 def _table(info: dict[str, TopicStats]) -> str:
     return "\n".join(
-        f"{t.name}: {t.count} messages, {t.missed_ticks} missed, {t.lost_in_middleware} lost"
+        f"{t.name}: {t.count} messages, {t.missed_ticks} missed, {t.lost_in_middleware} lost, "
+        f"{t.unrecorded_start_ticks} before the recording began"
         for t in info.values()
     )
 
@@ -130,4 +131,5 @@ def test_a_long_stall_loses_ticks_and_the_bag_counts_every_one(
     assert info["/flexlink/encoder"].missed_ticks > 0, _table(info)  # the stall did lose
     for topic in PER_TICK:
         stats = info[f"/flexlink/{topic}"]
+        assert stats.unrecorded_start_ticks == 0, _table(info)  # matched before the episode
         assert stats.lost_in_middleware == stats.missed_ticks, _table(info)

@@ -115,6 +115,9 @@ class TopicStats:
     lost_in_middleware : int or None
         Messages the middleware told the recorder were lost before its queue (record
         ``flexlink_lost_messages``); None when the bag has no count for the topic.
+    unrecorded_start_ticks : int
+        Per-tick topics: ticks before the first recorded one of each episode (its first tick),
+        summed: a recording that began after the episode did. Not in ``missed_ticks``.
     """
 
     name: str
@@ -132,6 +135,7 @@ class TopicStats:
     gaps: list[list[int]] = field(default_factory=list)
     timing_gaps: int = 0
     lost_in_middleware: int | None = None
+    unrecorded_start_ticks: int = 0
 
 
 @dataclass
@@ -185,6 +189,7 @@ def _tick_stats(stats: TopicStats, ticks: np.ndarray) -> None:
         unique = np.unique(seg)
         stats.duplicate_ticks += int(seg.size - unique.size)
         stats.missed_ticks += int(unique[-1] - unique[0] + 1 - unique.size)
+        stats.unrecorded_start_ticks += int(unique[0])
         jumps = np.flatnonzero(np.diff(unique) > 1)
         for j in jumps[: max(0, _MAX_GAPS - len(stats.gaps))]:
             stats.gaps.append([int(unique[j] + 1), int(unique[j + 1] - 1)])
@@ -298,6 +303,8 @@ def format_info(info: BagInfo) -> str:
             gap = f"{t.missed_ticks} missed ticks in {t.episodes} episode(s)"
             if t.duplicate_ticks:
                 gap += f", {t.duplicate_ticks} duplicates"
+            if t.unrecorded_start_ticks:
+                gap += f", {t.unrecorded_start_ticks} ticks before the recording began"
             if t.gaps:
                 gap += "; first: " + ", ".join(
                     f"{a}" if a == b else f"{a}-{b}" for a, b in t.gaps[:5]
