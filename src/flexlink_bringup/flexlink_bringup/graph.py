@@ -150,9 +150,9 @@ def graph_environment(base: Mapping[str, str]) -> dict[str, str]:
     That is the Fast DDS transport profile ``config/fastdds.xml`` (a deeper shared-memory queue,
     so that a descheduled recorder loses no ticks; see the file), through
     ``FASTRTPS_DEFAULT_PROFILES_FILE``. Nothing is added when the user has chosen Fast DDS
-    profiles already, or runs another RMW implementation. ``flexlink up``, ``sim.launch.py``,
-    the tests and the benches all use it, so every participant of a domain creates its
-    shared-memory ports with the same size.
+    profiles already, or runs another RMW implementation. Every ``flexlink`` command
+    (``cli.main``), ``sim.launch.py``, the tests and the benches use it, so every participant of
+    a domain creates its shared-memory ports with the same size.
     """
     env = dict(base)
     if any(env.get(name) for name in FASTDDS_PROFILE_VARIABLES):
