@@ -65,7 +65,7 @@ def _stalled_episode(
     try:
         client.wait_for_graph(executor, timeout_s=120.0, need_recorder=True)
         # The recorder's new subscriptions match the publishers' side too. Under two CPU hogs
-        # one run matched motor_voltage and motor_drive only after 1.3 s (recorded from tick
+        # one run matched motor_voltage and motor_drive only after > 1.3 s (recorded from tick
         # ~1760 on): the graph shows a subscription before its publishers have matched it.
         end = time.monotonic() + 2.0
         while time.monotonic() < end:
