@@ -12,7 +12,7 @@
   segment 512 KB) a recorder that the machine deschedules for more than about 30-70 ms lost a
   block of ticks on every topic, before any reader queue. Measured with the recorder stopped
   (SIGSTOP) mid-episode in a lockstep graph (tests/record/test_recorder_stall.py): defaults lost
-  304 ticks of a 0.15 s stall; this profile loses none of a 0.3 s stall and about 140 of 0.6 s.
+  166-305 ticks of a 0.15 s stall; this profile loses none of a 0.3 s stall and 140-210 of 0.6 s.
 
   Costs: each participant maps a 4 MB segment (was 512 KB) and each receive port holds 8192
   descriptors (its file in /dev/shm is about 200 KB, was 52 KB). Fast DDS sizes a port when it
