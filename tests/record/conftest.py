@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,9 +16,11 @@ import numpy as np
 import pytest
 import rclpy
 from ament_index_python.packages import get_package_prefix
+from flexlink_bringup.episode import EpisodeClient
 from flexlink_record.metadata import default_qos
 from flexlink_record.writer import BagWriter
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 
 from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
@@ -156,3 +160,44 @@ def spin_until(node: object, executor: object, condition: Callable[[], bool],
             return True
         executor.spin_once(timeout_sec=0.02)  # type: ignore[attr-defined]
     return condition()
+
+
+@dataclass
+class UpGraph:
+    """A running ``flexlink up --mode lockstep --forever`` and an episode client of it."""
+
+    up: subprocess.Popen[str]
+    client: EpisodeClient
+    executor: SingleThreadedExecutor
+    runs_dir: Path
+
+
+@contextmanager
+def lockstep_up_graph(
+    tmp_path: Path, rclpy_context: object, gains: Path, settle_s: float
+) -> Iterator[UpGraph]:
+    """Start ``flexlink up`` in lockstep (recording into ``tmp_path/runs``), wait until the
+    recorder subscribes to every per-tick topic, then ``settle_s`` more for the publishers to
+    match its subscriptions (the graph shows a subscription before they have). On the way out:
+    SIGINT, and, when the body succeeded, ``flexlink up`` must have exited 0 or 130 (Ctrl-C)."""
+    runs = tmp_path / "runs"
+    up = subprocess.Popen(
+        [sys.executable, executable("flexlink_bringup", "flexlink"), "up", "--mode", "lockstep",
+         "--gains", str(gains), "--runs-dir", str(runs), "--forever", "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ),
+    )  # fmt: skip
+    client = EpisodeClient(context=rclpy_context)  # type: ignore[arg-type]
+    executor = SingleThreadedExecutor(context=rclpy_context)  # type: ignore[arg-type]
+    executor.add_node(client)
+    try:
+        client.wait_for_graph(executor, timeout_s=120.0, need_recorder=True)
+        end = time.monotonic() + settle_s
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        yield UpGraph(up, client, executor, runs)
+    finally:
+        executor.remove_node(client)
+        client.destroy_node()
+        up.send_signal(signal.SIGINT)
+        out, _ = up.communicate(timeout=60)
+    assert up.returncode in (0, 130), out[-3000:]  # 130: stopped by Ctrl-C, as documented

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,10 +27,8 @@ from typing import Any
 
 import psutil
 import pytest
-from conftest import executable
-from flexlink_bringup.episode import EpisodeClient
+from conftest import lockstep_up_graph
 from flexlink_record.info import TopicStats, bag_info
-from rclpy.executors import SingleThreadedExecutor
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -51,26 +48,12 @@ def _stalled_episode(
     tmp_path: Path, rclpy_context: Any, duration_s: float, stall_s: float
 ) -> dict[str, TopicStats]:
     """Run a ``flexlink up`` lockstep episode, the recorder stopped for ``stall_s`` inside it."""
-    cli = executable("flexlink_bringup", "flexlink")
-    up = subprocess.Popen(
-        [sys.executable, cli, "up", "--mode", "lockstep", "--gains",
-         str(ROOT / "config" / "gains" / "thesis_ga.yaml"), "--runs-dir", str(tmp_path / "runs"),
-         "--forever", "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    client = EpisodeClient(context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(client)
     stalled: dict[str, float] = {}
-    try:
-        client.wait_for_graph(executor, timeout_s=120.0, need_recorder=True)
-        # The recorder's new subscriptions match the publishers' side too. Under two CPU hogs
-        # one run matched motor_voltage and motor_drive only after > 1.3 s (recorded from tick
-        # ~1760 on): the graph shows a subscription before its publishers have matched it.
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        recorder = _recorder_process(up)
+    gains = ROOT / "config" / "gains" / "thesis_ga.yaml"
+    # Two seconds to match: under two CPU hogs one run matched motor_voltage and motor_drive only
+    # after > 1.3 s (recorded from tick ~1760 on).
+    with lockstep_up_graph(tmp_path, rclpy_context, gains, settle_s=2.0) as graph:
+        recorder = _recorder_process(graph.up)
 
         def stall() -> None:
             time.sleep(STALL_AFTER_S)
@@ -85,20 +68,14 @@ def _stalled_episode(
         staller = threading.Thread(target=stall)
         staller.start()
         try:
-            result = client.episode(executor, setpoint_rad=0.5, duration_s=duration_s)
+            result = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=duration_s)
             episode_end = time.monotonic()
         finally:
             staller.join()
         assert result.success, result.message
-    finally:
-        executor.remove_node(client)
-        client.destroy_node()
-        up.send_signal(signal.SIGINT)
-        out, _ = up.communicate(timeout=60)
-    assert up.returncode in (0, 130), out[-3000:]
     # the stall happened inside the episode, or the test proves nothing
     assert stalled["cont"] < episode_end, (stalled, episode_end)
-    (run_dir,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
+    (run_dir,) = [p for p in graph.runs_dir.iterdir() if p.is_dir()]
     return {t.name: t for t in bag_info(run_dir / "bag").topics}
 
 

@@ -4,19 +4,13 @@ the metrics of the offline simulation of the same episode (the plant's own recor
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from conftest import executable
-from flexlink_bringup.episode import EpisodeClient
+from conftest import lockstep_up_graph, spin_until
 from flexlink_bringup.graph import config_path, params_for
 from flexlink_control.episode import simulate_episode
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
@@ -29,8 +23,6 @@ from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
 from flexlink_tuning.fitness import mise_fitness
 from flexlink_tuning.metrics import step_metrics
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -61,48 +53,23 @@ def _offline(files: list[Path]):  # the same construction as tests/nodes/test_lo
     return simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
 
 
-def _recorder_subscribed(node: Node, topics: list[str]) -> bool:
-    return all(
-        any(i.node_name == "recorder" for i in node.get_subscriptions_info_by_topic(t))
-        for t in topics
-    )
-
-
 def test_flexlink_up_bag_report_equals_the_offline_record(
     tmp_path: Path, rclpy_context: Any
 ) -> None:
     gains = ROOT / "config" / "gains" / "thesis_ga.yaml"
-    cli = executable("flexlink_bringup", "flexlink")
     # The graph stays up (--forever) and this test runs the episode once the recorder that
-    # flexlink up started is subscribed: `flexlink up` itself waits for the controller's ends of
-    # the per-tick topics, not the recorder's, so under load a recorder may join late.
-    up = subprocess.Popen(
-        [sys.executable, cli, "up", "--mode", "lockstep", "--gains", str(gains), "--runs-dir",
-         str(tmp_path / "runs"), "--forever", "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ),
-    )  # fmt: skip
-    client = EpisodeClient(context=rclpy_context)
-    executor = SingleThreadedExecutor(context=rclpy_context)
-    executor.add_node(client)
-    try:
-        client.wait_for_graph(executor, timeout_s=120.0)
-        topics = [f"/flexlink/{t}" for t in ("encoder", "strain_gauge", "ground_truth", "setpoint")]
-        topics += ["/flexlink/joint_states", "/clock"]
-        deadline = time.monotonic() + 60.0
-        while not _recorder_subscribed(client, topics) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        assert _recorder_subscribed(client, topics)
-        end = time.monotonic() + 1.0  # let the new subscriptions match the publishers
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
-        result = client.episode(executor, setpoint_rad=SETPOINT_RAD, duration_s=DURATION_S)
+    # flexlink up started is subscribed to every per-tick topic (and setpoint, latched).
+    with lockstep_up_graph(tmp_path, rclpy_context, gains, settle_s=1.0) as graph:
+
+        def setpoint_recorded() -> bool:
+            infos = graph.client.get_subscriptions_info_by_topic("/flexlink/setpoint")
+            return any(i.node_name == "recorder" for i in infos)
+
+        assert spin_until(graph.client, graph.executor, setpoint_recorded, 60.0)
+        result = graph.client.episode(
+            graph.executor, setpoint_rad=SETPOINT_RAD, duration_s=DURATION_S
+        )
         assert result.success, result.message
-    finally:
-        executor.remove_node(client)
-        client.destroy_node()
-        up.send_signal(signal.SIGINT)
-        out, _ = up.communicate(timeout=60)
-    assert up.returncode in (0, 130), out[-3000:]  # 130: stopped by Ctrl-C, as documented
     (run_dir,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
     bag = run_dir / "bag"
     info = {t.name: t for t in bag_info(bag).topics}
