@@ -4,13 +4,21 @@ SHELL := /bin/bash
 ENV := source scripts/env.sh
 PYTEST_ARGS ?=
 RUNS_DIR ?= runs
+UPGRADE ?=
 
-.PHONY: all setup run test bench lint clean
+.PHONY: all setup lock run test bench lint clean
 
 all: test
 
 setup:
 	@bash scripts/bootstrap.sh
+
+## Re-resolve requirements/lock.txt (what the bootstrap installs) from requirements/ros.txt and
+## requirements/python.txt: run it after changing those, commit the lock. Keeps every pin that
+## still fits; UPGRADE=1 moves everything to the newest allowed, UPGRADE="numpy scipy" just those.
+## Needs PyPI, not the venv (works when the lock is out of date).
+lock:
+	@UPGRADE="$(UPGRADE)" bash scripts/lock.sh
 
 ## The main job: a 2 s closed-loop step to theta_d = 0.5 rad with the thesis' GA gains, through the
 ## 1 kHz node graph (lockstep), recorded to a bag; prints the step metrics and where the bag and
