@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from flexlink_bringup.commands import COMMANDS
 from flexlink_bringup.graph import graph_environment
+from flexlink_bringup.interrupt import restore_default_sigint
 
 
 class CommandError(RuntimeError):
@@ -43,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``flexlink``; returns the process exit code."""
+    # A background job of a script inherits SIGINT ignored: Ctrl-C / kill -INT must still stop it.
+    restore_default_sigint()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

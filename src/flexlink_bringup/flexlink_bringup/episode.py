@@ -36,7 +36,14 @@ from std_srvs.srv import SetBool
 from flexlink_msgs.msg import MotorDrive, PlantGroundTruth, Setpoint
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
-__all__ = ["EpisodeClient", "EpisodeError", "EpisodeResult", "running_graph_nodes"]
+__all__ = [
+    "EpisodeClient",
+    "EpisodeError",
+    "EpisodeResult",
+    "FaultBounds",
+    "episode_faults",
+    "running_graph_nodes",
+]
 
 _GT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -76,6 +83,10 @@ class EpisodeResult:
         From the plant's ``setpoint`` message [rad, m].
     faults : list of str
         Distinct ``motor_drive`` fault reasons seen.
+    saturated_ticks : int
+        ``motor_drive`` messages of the episode with ``saturated`` set (the amplifier clipped).
+    longest_saturation_s : float
+        The longest run of consecutive saturated ticks [s].
     """
 
     success: bool
@@ -92,6 +103,63 @@ class EpisodeResult:
     setpoint_rad: float
     tip_target_m: float
     faults: list[str] = field(default_factory=list)
+    saturated_ticks: int = 0
+    longest_saturation_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultBounds:
+    """What an episode may show and still count as a success (``flexlink up`` flags).
+
+    Attributes
+    ----------
+    max_late_fraction : float
+        Realtime: at most this fraction of the ticks may be late (their drive not the answer to
+        the previous tick; a graph that cannot keep up, or another graph's cross-talk).
+    max_saturation_s : float
+        The amplifier may clip the command for at most this long in a row [s].
+    """
+
+    max_late_fraction: float = 0.25
+    max_saturation_s: float = 0.5
+
+
+def episode_faults(result: EpisodeResult, bounds: FaultBounds | None = None) -> list[str]:
+    """Return every fault of an episode, each named (empty: a clean episode).
+
+    A fault is: the plant's own failure (its reason), an amplifier fault seen on ``motor_drive``
+    (watchdog trip, rejected command), a limit switch hit, the amplifier saturated longer than
+    ``max_saturation_s``, more late ticks than ``max_late_fraction`` of a realtime episode,
+    drives from another graph's amplifier.
+    """
+    b = bounds or FaultBounds()
+    stats = result.stats
+    out: list[str] = []
+    if not result.success:
+        out.append(str(stats.get("reason") or result.message or "the plant reported a failure"))
+    out += [f"amplifier: {reason}" for reason in result.faults]
+    hits = int(stats.get("limit_hits", 0) or 0)
+    if hits:
+        out.append(
+            f"limit switch hit {hits} time(s), {int(stats.get('limit_ticks', 0) or 0)} ticks "
+            "at the hard stop"
+        )
+    if result.longest_saturation_s > b.max_saturation_s:
+        out.append(
+            f"amplifier saturated for {result.longest_saturation_s:.3f} s in a row (bound "
+            f"{b.max_saturation_s:g} s; {result.saturated_ticks} saturated ticks)"
+        )
+    if stats.get("mode", "realtime") == "realtime" and result.ticks > 0:
+        late = result.late_ticks / result.ticks
+        if late > b.max_late_fraction:
+            out.append(
+                f"{result.late_ticks} of {result.ticks} ticks late ({100 * late:.1f} %, bound "
+                f"{100 * b.max_late_fraction:g} %)"
+            )
+    other = int(stats.get("other_graph_drives", 0) or 0)
+    if other:
+        out.append(f"{other} drive(s) from another graph's amplifier on this ROS domain (ignored)")
+    return out
 
 
 class EpisodeClient(Node):
@@ -129,8 +197,12 @@ class EpisodeClient(Node):
         self._collect = False
         self.setpoint: Setpoint | None = None
         self.faults: list[str] = []
+        self._saturated: list[tuple[int, bool]] = []  # (tick, saturated) of the episode's drives
         self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, LATCHED_QOS)
         self.collect = collect
+        #: Called in every wait loop (e.g. :meth:`flexlink_bringup.interrupt.Interrupt.check`):
+        #: raises to abandon the wait.
+        self.stop_check: Callable[[], None] | None = None
         if collect:  # off for benchmarks: no extra 1 kHz subscriber on the graph
             self.create_subscription(
                 PlantGroundTruth, self.topic["ground_truth"], self._on_truth, _GT_QOS
@@ -151,6 +223,8 @@ class EpisodeClient(Node):
     def _on_drive(self, msg: MotorDrive) -> None:
         if msg.fault and msg.fault_reason not in self.faults:
             self.faults.append(msg.fault_reason)
+        if self._collect:
+            self._saturated.append((int(msg.tick), bool(msg.saturated)))
 
     # ------------------------------------------------------------------ waiting
     def wait_for_graph(
@@ -209,7 +283,7 @@ class EpisodeClient(Node):
                         missing.append(f"the recorder's subscription of {name}")
             if not missing:
                 return
-            executor.spin_once(timeout_sec=0.05)
+            self._spin(executor, 0.05)
         raise EpisodeError(f"graph not up after {timeout_s:.0f} s: missing {', '.join(missing)}")
 
     def _call(
@@ -226,11 +300,25 @@ class EpisodeClient(Node):
                 raise EpisodeError(f"{what}: no answer within {timeout_s:.0f} s")
             if check is not None:
                 check()  # e.g. raise when a node process died
-            executor.spin_once(timeout_sec=0.05)
+            self._spin(executor, 0.05)
         result = future.result()
         if result is None:
             raise EpisodeError(f"{what}: the call failed ({future.exception()!r})")
         return result
+
+    def _spin(self, executor: Executor, timeout_s: float) -> None:
+        if self.stop_check is not None:
+            self.stop_check()
+        executor.spin_once(timeout_sec=timeout_s)
+
+    def _wait_service(self, executor: Executor, client: Any, timeout_s: float) -> bool:
+        """Spin until ``client``'s service is ready; False after ``timeout_s`` [s]."""
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return False
+            self._spin(executor, 0.05)
+        return True
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -254,7 +342,7 @@ class EpisodeClient(Node):
             setpoint_rad=float(setpoint_rad),
             duration_s=float(duration_s),
         )
-        if not self._reset.wait_for_service(timeout_sec=timeout_s):
+        if not self._wait_service(executor, self._reset, timeout_s):
             raise EpisodeError(f"{self._reset.srv_name} is not available")
         resp = self._call(executor, self._reset.call_async(req), "reset_episode", timeout_s)
         if not resp.success:
@@ -272,8 +360,11 @@ class EpisodeClient(Node):
         EpisodeError
             When the controller refuses a value (its reason) or does not answer.
         """
-        if not self._controller_params.wait_for_services(timeout_sec=timeout_s):
-            raise EpisodeError("the controller's parameter services are not available")
+        deadline = time.monotonic() + timeout_s
+        while not self._controller_params.services_are_ready():
+            if time.monotonic() > deadline:
+                raise EpisodeError("the controller's parameter services are not available")
+            self._spin(executor, 0.05)
         params = [Parameter(k, Parameter.Type.DOUBLE, float(v)) for k, v in values.items()]
         resp = self._call(
             executor,
@@ -297,7 +388,7 @@ class EpisodeClient(Node):
         EpisodeError
             When the service does not answer.
         """
-        if not self._enable.wait_for_service(timeout_sec=timeout_s):
+        if not self._wait_service(executor, self._enable, timeout_s):
             raise EpisodeError(f"{self._enable.srv_name} is not available")
         resp = self._call(
             executor,
@@ -344,6 +435,7 @@ class EpisodeClient(Node):
         """
         self._rows = []
         self.faults = []
+        self._saturated = []
         self._collect = True
         limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * max(duration_s, 1.0)
         try:
@@ -357,7 +449,7 @@ class EpisodeClient(Node):
             faults = list(self.faults)  # during the episode (a realtime watchdog trips after it)
             end = time.monotonic() + drain_s  # late ground_truth samples still in flight
             while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.02)
+                self._spin(executor, 0.02)
         finally:
             self._collect = False
         try:
@@ -372,6 +464,7 @@ class EpisodeClient(Node):
             seen.setdefault(row[0], row)
         arr = np.array(list(seen.values()), dtype=float).reshape(-1, 4)
         dt = float(stats.get("dt_s", 1e-3))
+        saturated, longest = _saturation(self._saturated)
         sp = self.setpoint
         return EpisodeResult(
             success=bool(resp.success),
@@ -388,7 +481,30 @@ class EpisodeClient(Node):
             setpoint_rad=float(sp.hub_angle_rad) if sp is not None else math.nan,
             tip_target_m=float(sp.tip_position_m) if sp is not None else math.nan,
             faults=faults,
+            saturated_ticks=saturated,
+            longest_saturation_s=longest * dt,
         )
+
+
+def _saturation(drives: list[tuple[int, bool]]) -> tuple[int, int]:
+    """Return (saturated ticks, longest run of consecutive saturated ticks) of ``drives``.
+
+    ``drives`` is (tick, saturated) per ``motor_drive`` received; the first copy of a tick counts.
+    """
+    by_tick: dict[int, bool] = {}
+    for tick, sat in drives:
+        by_tick.setdefault(tick, sat)
+    total = longest = run = 0
+    previous = None
+    for tick in sorted(by_tick):
+        if by_tick[tick]:
+            total += 1
+            run = run + 1 if previous is not None and tick == previous + 1 and run else 1
+            longest = max(longest, run)
+        else:
+            run = 0
+        previous = tick
+    return total, longest
 
 
 def make_executor(context: Context | None = None) -> Executor:
@@ -415,11 +531,14 @@ def running_graph_nodes(
     domain_id: int | None = None,
     wait_s: float = 1.5,
     names: tuple[str, ...] = ("plant", "driver", "amplifier", "controller"),
+    stop_check: Callable[[], None] | None = None,
 ) -> list[str]:
     """Return the graph nodes (``<namespace>/<name>``) already running on the ROS domain.
 
-    Listens for ``wait_s`` [s] (discovery of running participants takes a moment). Used by
-    ``flexlink up`` to refuse starting a second graph on the same topics.
+    Listens for ``wait_s`` [s] (discovery of running participants takes a moment; see
+    ``flexlink up --discovery-wait``) and returns as soon as one is seen. Used by ``flexlink
+    up`` and ``sim.launch.py`` to refuse starting a second graph on the same topics.
+    ``stop_check`` is called every 50 ms (it may raise to abandon the wait).
     """
     context = init_context(domain_id=domain_id)
     node = Node("graph_probe", namespace=namespace, context=context)
@@ -429,9 +548,13 @@ def running_graph_nodes(
     try:
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
+            if stop_check is not None:
+                stop_check()
             executor.spin_once(timeout_sec=0.05)
             for name, ns in node.get_node_names_and_namespaces():
                 if ns == namespace and name in names:
+                    if not found:  # one is enough; a moment more to name the others
+                        deadline = min(deadline, time.monotonic() + 0.3)
                     found.add(f"{ns}/{name}")
     finally:
         executor.remove_node(node)

@@ -28,8 +28,10 @@ __all__ = [
     "config_path",
     "graph_environment",
     "graph_processes",
+    "key_matches",
     "load_params_file",
     "make_run_dir",
+    "new_graph_id",
     "ros_args",
     "write_overrides",
 ]
@@ -69,6 +71,10 @@ class GraphOptions:
         ``run_dir/bag``.
     scenario : str
         Scenario name for the recorder's metadata.
+    graph_id : int
+        The graph's id (parameter ``graph_id`` of plant, amplifier and controller: their
+        ``motor_voltage``/``motor_drive`` carry it and other graphs' are ignored); 0 leaves the
+        nodes' default.
     """
 
     mode: str = "realtime"
@@ -83,6 +89,7 @@ class GraphOptions:
     run_dir: Path | None = None
     scenario: str = "run"
     graph_file: Path | None = None
+    graph_id: int = 0
 
     def validate(self) -> None:
         """Raise ValueError naming the bad option."""
@@ -96,6 +103,15 @@ class GraphOptions:
             raise ValueError(f"gains file {str(self.gains)!r} does not exist")
         if self.graph_file is not None and not Path(self.graph_file).is_file():
             raise ValueError(f"graph file {str(self.graph_file)!r} does not exist")
+        if not 0 <= self.graph_id <= 2**31 - 1:
+            raise ValueError(f"graph_id {self.graph_id} is not in 0..2**31-1")
+
+
+def new_graph_id() -> int:
+    """Return a random graph id in 1..2**31-1 (``GraphOptions.graph_id``)."""
+    import secrets  # noqa: PLC0415
+
+    return 1 + secrets.randbelow(2**31 - 1)
 
 
 def config_path(relative: str) -> Path:
@@ -175,6 +191,8 @@ def load_params_file(path: Path) -> dict[str, dict[str, Any]]:
         data = yaml.safe_load(Path(path).read_text())
     except OSError as exc:
         raise OSError(f"cannot read parameter file {str(path)!r}: {exc}") from exc
+    except yaml.YAMLError as exc:
+        raise ValueError(_yaml_error(path, exc)) from None
     if not isinstance(data, dict):
         raise ValueError(f"parameter file {str(path)!r} is not a mapping of node names")
     out: dict[str, dict[str, Any]] = {}
@@ -183,8 +201,24 @@ def load_params_file(path: Path) -> dict[str, dict[str, Any]]:
             raise ValueError(
                 f"parameter file {str(path)!r}: entry {node_key!r} has no ros__parameters mapping"
             )
+        extra = sorted(str(k) for k in body if k != "ros__parameters")
+        if extra:
+            raise ValueError(
+                f"parameter file {str(path)!r}: entry {node_key!r} has {', '.join(extra)} beside "
+                "ros__parameters (indented too little?); ROS refuses such a file"
+            )
         out[str(node_key)] = dict(body["ros__parameters"])
     return out
+
+
+def _yaml_error(path: Path, exc: yaml.YAMLError) -> str:
+    """One line: ``parameter file 'F' line N: malformed YAML (what)``."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    context = getattr(exc, "context", None)
+    detail = f"{context}, {what}" if context else str(what)
+    return f"parameter file {str(path)!r}{where}: malformed YAML ({detail})"
 
 
 def params_for(files: list[Path], node: str, namespace: str = NAMESPACE) -> dict[str, Any]:
@@ -197,12 +231,12 @@ def params_for(files: list[Path], node: str, namespace: str = NAMESPACE) -> dict
     merged: dict[str, Any] = {}
     for path in files:
         for key, values in load_params_file(path).items():
-            if _key_matches(key, fqn):
+            if key_matches(key, fqn):
                 merged.update(values)
     return merged
 
 
-def _key_matches(key: str, fqn: str) -> bool:
+def key_matches(key: str, fqn: str) -> bool:
     """Whether the parameter-file node key ``key`` applies to node ``fqn`` (ROS wildcard rules)."""
     if not key.startswith("/"):
         key = "/" + key
@@ -212,11 +246,15 @@ def _key_matches(key: str, fqn: str) -> bool:
     return re.fullmatch(pattern, fqn) is not None
 
 
+_key_matches = key_matches  # the earlier private name (tests/nodes/test_config.py)
+
+
 def write_overrides(opts: GraphOptions, path: Path) -> Path:
     """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
 
-    Sets the plant's ``mode`` (and ``preset``/``model`` when given) and ``use_sim_time`` of the
-    controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``).
+    Sets the plant's ``mode`` (and ``preset``/``model`` when given), ``use_sim_time`` of the
+    controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``) and,
+    when ``opts.graph_id`` is not 0, every graph node's ``graph_id``.
     """
     sim_time = opts.mode == "lockstep"
     plant: dict[str, Any] = {"mode": opts.mode}
@@ -229,6 +267,9 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         "controller": {"use_sim_time": sim_time, "strict_tick_order": sim_time},
         "amplifier": {"use_sim_time": sim_time},
     }
+    if opts.graph_id:
+        for values in body.values():
+            values["graph_id"] = opts.graph_id
     for node, values in opts.params.items():
         body.setdefault(node, {}).update(values)
     doc = {f"{NAMESPACE}/{node}": {"ros__parameters": values} for node, values in body.items()}
@@ -240,12 +281,16 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
     return path
 
 
-def params_files(opts: GraphOptions, overrides: Path) -> list[Path]:
-    """Return the parameter files of a run in override order: graph, gains, overrides."""
+def params_files(opts: GraphOptions, overrides: Path | None) -> list[Path]:
+    """Return the parameter files of a run in override order: graph, gains, overrides.
+
+    ``overrides`` None: the user's files only (graph and gains), e.g. to check them first.
+    """
     files = [Path(opts.graph_file) if opts.graph_file else config_path("graph.yaml")]
     if opts.gains is not None:
         files.append(Path(opts.gains))
-    files.append(overrides)
+    if overrides is not None:
+        files.append(overrides)
     return files
 
 

@@ -11,8 +11,11 @@ where ``ros2 launch`` is not available. It does not import rclpy.
 - Every child runs in its own process group (``start_new_session``) and gets
   ``PR_SET_PDEATHSIG = SIGTERM`` on Linux, so it dies with the launcher even when the launcher is
   killed with SIGKILL.
-- :meth:`Launcher.stop` sends SIGINT to every group, then SIGTERM after ``grace_s`` (2 s), then
-  SIGKILL after another ``grace_s``: no orphans.
+- :meth:`Launcher.stop` sends SIGTERM to every group (every flexlink node treats it as Ctrl-C,
+  and a child still importing ends at once, without the ``KeyboardInterrupt`` traceback a SIGINT
+  gives it), then SIGKILL after ``grace_s`` (2 s): no orphans. A second SIGINT/SIGTERM to the
+  launcher while it stops (counting one that arrived before, :attr:`Launcher.signals_seen`)
+  sends SIGKILL at once.
 """
 
 from __future__ import annotations
@@ -129,6 +132,12 @@ class Launcher:
         self.grace_s = grace_s
         self.children: dict[str, _Child] = {}
         self.skipped: list[str] = []
+        #: SIGINT/SIGTERM received by the launcher's process so far (the caller sets 1 when one
+        #: arrived before :meth:`stop`); at 2 :meth:`stop` kills at once.
+        self.signals_seen = 0
+        #: The first signal :meth:`stop` itself received (None: none).
+        self.stop_signal: int | None = None
+        self._forced = False
 
     def __enter__(self) -> Launcher:
         self.start()
@@ -216,31 +225,43 @@ class Launcher:
 
     def _wait_all(self, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not self._forced:
             if all(c.proc.poll() is not None for c in self.children.values()):
                 return True
             time.sleep(0.02)
         return all(c.proc.poll() is not None for c in self.children.values())
 
-    def stop(self) -> dict[str, int]:
-        """Stop every child: SIGINT, SIGTERM after ``grace_s``, SIGKILL after another ``grace_s``.
+    def kill_all(self) -> None:
+        """SIGKILL every child's process group now (a forced exit)."""
+        self._forced = True
+        self._signal_all(signal.SIGKILL)
 
-        Returns the children's return codes by name. Safe to call more than once. Signals that
-        arrive meanwhile (a second Ctrl-C) do not interrupt the shutdown.
+    def _on_signal(self, signum: int, _frame: object) -> None:
+        if self.stop_signal is None:
+            self.stop_signal = signum
+        self.signals_seen += 1
+        if self.signals_seen >= 2 and not self._forced:
+            self._forced = True
+            self._signal_all(signal.SIGKILL)
+
+    def stop(self) -> dict[str, int]:
+        """Stop every child: SIGTERM, SIGKILL after ``grace_s``.
+
+        Returns the children's return codes by name. Safe to call more than once. A signal that
+        arrives meanwhile is counted in :attr:`signals_seen`; the second one kills every child
+        at once (SIGKILL) instead of waiting.
         """
         old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
         in_main = _in_main_thread()
         if in_main:
             for s in old:
-                signal.signal(s, signal.SIG_IGN)
+                signal.signal(s, self._on_signal)
         try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._signal_all(sig)
-                if self._wait_all(self.grace_s):
-                    break
+            self._signal_all(signal.SIGTERM)
+            if not self._wait_all(self.grace_s):
                 stuck = [n for n, c in self.children.items() if c.proc.poll() is None]
-                self.log(f"still running after {sig.name}: {', '.join(stuck)}")
-            else:
+                if not self._forced:
+                    self.log(f"still running after SIGTERM: {', '.join(stuck)}; SIGKILL")
                 self._signal_all(signal.SIGKILL)
                 self._wait_all(self.grace_s)
             # Whatever a child left in its group (grand-children) goes too.

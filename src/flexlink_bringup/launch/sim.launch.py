@@ -12,19 +12,39 @@ The graph waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episod
 down (no half graph left running). The nodes run with the middleware settings of ``flexlink up``
 (``flexlink_bringup.graph.graph_environment``: the Fast DDS transport profile
 ``config/fastdds.xml``, unless you chose Fast DDS profiles yourself).
+
+One graph per domain, as ``flexlink up``: the launch first listens ``discovery_wait`` seconds
+(default 4, or ``$FLEXLINK_DISCOVERY_WAIT_S``) for a flexlink graph already on the ROS domain
+and refuses to start when it sees one; the graph's plant, amplifier and controller get a random
+``graph_id``, so they never take drives or commands of another graph.
 """
 
 import os
 
-from flexlink_bringup.graph import graph_environment
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable, Shutdown
+from flexlink_bringup.graph import graph_environment, new_graph_id
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 NAMESPACE = "flexlink"
+
+
+def _refuse_a_second_graph(context: LaunchContext) -> list:
+    """Raise when a flexlink graph already runs on this ROS domain (docs/graph.md)."""
+    from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
+
+    wait = float(LaunchConfiguration("discovery_wait").perform(context))
+    others = running_graph_nodes(wait_s=wait)
+    if others:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        raise RuntimeError(
+            f"another flexlink graph runs on ROS_DOMAIN_ID={domain} ({', '.join(others)}); "
+            "stop it or pick a free ROS_DOMAIN_ID"
+        )
+    return []
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -37,8 +57,9 @@ def generate_launch_description() -> LaunchDescription:
     gains = LaunchConfiguration("gains")
     plant = LaunchConfiguration("plant")
     lockstep = PythonExpression(["'", mode, "' == 'lockstep'"])
-    sim_time = {"use_sim_time": lockstep}
-    plant_overrides = {"mode": mode, "model": model, "preset": preset}
+    graph = {"graph_id": new_graph_id()}
+    sim_time = {"use_sim_time": lockstep, **graph}
+    plant_overrides = {"mode": mode, "model": model, "preset": preset, **graph}
 
     args = [
         DeclareLaunchArgument(
@@ -81,6 +102,11 @@ def generate_launch_description() -> LaunchDescription:
             description="sim: flexlink_sim plant; driver: flexlink_hardware",
         ),
         DeclareLaunchArgument(
+            "discovery_wait",
+            default_value=os.environ.get("FLEXLINK_DISCOVERY_WAIT_S", "4.0"),
+            description="listen this long [s] for a graph already on the domain (then refuse)",
+        ),
+        DeclareLaunchArgument(
             "view",
             default_value="false",
             choices=["true", "false"],
@@ -104,7 +130,7 @@ def generate_launch_description() -> LaunchDescription:
             name="driver",
             on_exit=Shutdown(reason="the driver exited"),
             namespace=NAMESPACE,
-            parameters=[graph_yaml, {"mode": mode}],
+            parameters=[graph_yaml, {"mode": mode, **graph}],
             output="screen",
             condition=IfCondition(PythonExpression(["'", plant, "' == 'driver'"])),
         ),
@@ -154,4 +180,5 @@ def generate_launch_description() -> LaunchDescription:
         for name, value in graph_environment(os.environ).items()
         if os.environ.get(name) != value
     ]
-    return LaunchDescription([*args, *middleware, *nodes])
+    check = OpaqueFunction(function=_refuse_a_second_graph)
+    return LaunchDescription([*args, *middleware, check, *nodes])

@@ -31,6 +31,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_sim.node_support import (
     COMMAND_QOS,
+    GRAPH_ID_PARAM,
     LATCHED_QOS,
     SENSOR_QOS,
     ParamSpec,
@@ -101,6 +102,7 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         high=60.0,
         read_only=True,
     ),
+    GRAPH_ID_PARAM,
 )
 
 _GAINS = ("kp", "kd", "kf")
@@ -130,7 +132,7 @@ class ControllerNode(Node):
         # the command of each recent tick, by (tick, stamp): a repeated tick gets it again
         self.answers: OrderedDict[tuple[int, int], tuple[int, Any, float]] = OrderedDict()
         # one message, refilled for every command (cheaper than building one per tick)
-        self._m_cmd = MotorCommand()
+        self._m_cmd = MotorCommand(graph_id=int(v["graph_id"]))
         self._m_cmd.header.frame_id = "hub"
         self.answered_tick = -1
         self.answered_stamp = -1

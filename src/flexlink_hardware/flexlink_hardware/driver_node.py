@@ -486,6 +486,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                     header=self._header_stamp(self._now_ns_for_tick(0)),
                     hub_angle_rad=setpoint,
                     tip_position_m=self.link_length_m * setpoint,
+                    duration_s=duration,
                 )
             )
             response.success = True

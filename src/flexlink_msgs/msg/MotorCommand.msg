@@ -2,3 +2,4 @@
 std_msgs/Header header
 uint64 tick         # the tick whose readings this command answers
 float64 voltage_v   # command voltage u [V]
+uint32 graph_id     # the graph this command belongs to (parameter graph_id; 0: not set)

@@ -10,3 +10,4 @@ bool enabled           # amplifier enabled
 bool saturated         # the command was clipped at a current or voltage limit
 bool fault             # watchdog or bad-command fault latched (output forced to zero)
 string fault_reason    # empty when no fault
+uint32 graph_id        # the graph of the amplifier (parameter graph_id): a plant applies only its own

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import asdict, dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +31,13 @@ __all__ = [
     "LOST_METADATA_NAME",
     "RESEND_WINDOW",
     "BagInfo",
+    "EpisodeSpan",
     "TopicStats",
     "bag_info",
     "episode_starts",
     "format_info",
     "lost_counts",
+    "partial_note",
     "read_tick",
     "tick_layout",
 ]
@@ -138,6 +141,107 @@ class TopicStats:
     unrecorded_start_ticks: int = 0
 
 
+#: Types whose ``duration_s`` gives the length of the episode that follows (the plant's reset).
+SETPOINT_TYPE = "flexlink_msgs/msg/Setpoint"
+
+
+@dataclass
+class EpisodeSpan:
+    """One episode of the bag's encoder topic against the length its setpoint announced.
+
+    Attributes
+    ----------
+    index : int
+        Episode index (0 = first).
+    first_tick, last_tick : int
+        First and last tick recorded.
+    received : int
+        Distinct ticks recorded.
+    expected_ticks : int or None
+        ``round(duration_s / dt)`` of the setpoint published before the episode (the plant's
+        reset); None when unknown (no setpoint with a duration: an older bag, an episode run
+        until stopped).
+    dt_s : float
+        Tick period from the encoder stamps [s].
+    """
+
+    index: int
+    first_tick: int
+    last_tick: int
+    received: int
+    expected_ticks: int | None
+    dt_s: float
+
+    @property
+    def missing(self) -> int:
+        """Ticks missing inside the recorded range, plus those before the first recorded one."""
+        return self.last_tick + 1 - self.received
+
+    @property
+    def truncated(self) -> bool:
+        """True when the episode ends before the length its setpoint announced."""
+        return self.expected_ticks is not None and self.last_tick + 1 < self.expected_ticks
+
+    @property
+    def complete(self) -> bool:
+        """Neither truncated nor missing ticks."""
+        return not self.truncated and self.missing == 0
+
+    def describe(self) -> str:
+        """One line: the recorded ticks, and why the episode is partial (if it is)."""
+        text = f"episode {self.index}: ticks {self.first_tick}-{self.last_tick}"
+        if self.expected_ticks is not None:
+            text += f" of {self.expected_ticks} ({self.expected_ticks * self.dt_s:.3f} s)"
+        notes = []
+        if self.truncated and self.expected_ticks is not None:
+            short = (self.expected_ticks - self.last_tick - 1) * self.dt_s
+            notes.append(
+                f"ends {short:.3f} s early ({(self.last_tick + 1) * self.dt_s:.3f} s recorded)"
+            )
+        if self.missing:
+            notes.append(f"{self.missing} ticks missing")
+        return text + (": PARTIAL, " + ", ".join(notes) if notes else ": complete")
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready, with the derived ``missing``, ``truncated``, ``complete``."""
+        out = asdict(self)
+        out.update(missing=self.missing, truncated=self.truncated, complete=self.complete)
+        return out
+
+
+def episode_spans(
+    ticks: np.ndarray,
+    stamps_ns: np.ndarray,
+    log_ns: np.ndarray,
+    setpoints: list[tuple[int, float]],
+) -> list[EpisodeSpan]:
+    """Split one per-tick topic into episodes and judge each against its setpoint's duration.
+
+    Parameters
+    ----------
+    ticks, stamps_ns, log_ns : ndarray, shape (n,)
+        Tick, ``header.stamp`` [ns] and log time [ns] of every message, in log-time order.
+    setpoints : list of (log time [ns], duration_s [s])
+        The setpoints recorded; an episode's is the last one logged before its first message.
+    """
+    if ticks.size == 0:
+        return []
+    starts = [*episode_starts(ticks).tolist(), int(ticks.size)]
+    spans: list[EpisodeSpan] = []
+    for k, (a, b) in enumerate(pairwise(starts)):
+        seg, seg_stamps = ticks[a:b], stamps_ns[a:b]
+        order = np.argsort(seg, kind="stable")
+        st, ss = seg[order], seg_stamps[order]
+        steps = np.diff(st)
+        ok = steps > 0
+        dt = float(np.median(np.diff(ss)[ok] / steps[ok]) * 1e-9) if np.any(ok) else 1e-3
+        before = [d for t, d in setpoints if t <= int(log_ns[a])]
+        duration = before[-1] if before else 0.0
+        expected = round(duration / dt) if duration > 0 and dt > 0 else None
+        spans.append(EpisodeSpan(k, int(st[0]), int(st[-1]), int(np.unique(st).size), expected, dt))
+    return spans
+
+
 @dataclass
 class BagInfo:
     """Summary of a bag (:func:`bag_info`)."""
@@ -151,10 +255,18 @@ class BagInfo:
     run_metadata: dict[str, Any]
     #: Sum of the topics' ``lost_in_middleware``; None when the bag has no such record.
     lost_in_middleware: int | None = None
+    #: The encoder topic's episodes against their announced length (:class:`EpisodeSpan`).
+    episodes: list[EpisodeSpan] = field(default_factory=list)
+
+    @property
+    def partial(self) -> list[EpisodeSpan]:
+        """The episodes that are shorter than announced or miss ticks."""
+        return [e for e in self.episodes if not e.complete]
 
     def as_dict(self) -> dict[str, Any]:
         """Return a JSON-ready dict (NaN rates become None)."""
         out = asdict(self)
+        out["episodes"] = [e.as_dict() for e in self.episodes]
         for topic in out["topics"]:
             if topic["rate_hz"] != topic["rate_hz"]:
                 topic["rate_hz"] = None
@@ -240,11 +352,19 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
         tick_topics = {n for n, t in reader.topics.items() if tick_layout(t.msgdef)}
         times: dict[str, list[int]] = {n: [] for n in reader.topics}
         ticks: dict[str, list[int]] = {n: [] for n in tick_topics}
+        stamps: dict[str, list[int]] = {n: [] for n in tick_topics}
+        setpoint_topics = {n for n, t in reader.topics.items() if t.msgtype == SETPOINT_TYPE}
+        setpoints: list[tuple[int, float]] = []
         lost = lost_counts(reader.metadata_records())
         for message in reader.messages():
             times[message.topic].append(message.log_time_ns)
             if message.topic in tick_topics:
-                ticks[message.topic].append(read_tick(message.data)[0])
+                tick, stamp = read_tick(message.data)
+                ticks[message.topic].append(tick)
+                stamps[message.topic].append(stamp)
+            elif message.topic in setpoint_topics:
+                duration = float(getattr(reader.decode(message), "duration_s", 0.0))
+                setpoints.append((message.log_time_ns, duration))
         topics: list[TopicStats] = []
         for name, info in reader.topics.items():
             t = np.asarray(times[name], dtype=np.int64)
@@ -267,6 +387,19 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
             else:
                 _time_stats(stats, t, gap_factor)
             topics.append(stats)
+        encoders = sorted(
+            (n for n in tick_topics if reader.topics[n].msgtype.endswith("/EncoderReading")),
+            key=lambda n: (not n.startswith("/flexlink/"), n),
+        )
+        spans: list[EpisodeSpan] = []
+        if encoders:
+            name = encoders[0]
+            spans = episode_spans(
+                np.asarray(ticks[name], dtype=np.int64),
+                np.asarray(stamps[name], dtype=np.int64),
+                np.asarray(times[name], dtype=np.int64),
+                setpoints,
+            )
         return BagInfo(
             str(path),
             reader.start_ns,
@@ -276,7 +409,16 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
             topics,
             reader.run_metadata(),
             None if lost is None else sum(lost.values()),
+            spans,
         )
+
+
+def partial_note(path: str | Path) -> str:
+    """Return "PARTIAL: ..." naming a bag's incomplete episodes, or "" (for a plot's title)."""
+    spans = bag_info(path).partial
+    if not spans:
+        return ""
+    return "PARTIAL: " + "; ".join(s.describe().split(": PARTIAL, ", 1)[-1] for s in spans)
 
 
 def format_info(info: BagInfo) -> str:
@@ -293,6 +435,8 @@ def format_info(info: BagInfo) -> str:
         lines.append("lost:      not counted (no recorder count in the bag)")
     else:
         lines.append(f"lost:      {info.lost_in_middleware} in the middleware (recorder's count)")
+    for span in info.episodes:
+        lines.append(f"{'episodes:' if span.index == 0 else '':<11}{span.describe()}")
     width = max([len(t.name) for t in info.topics] + [5])
     twidth = max([len(t.msgtype) for t in info.topics] + [4])
     lines.append("")

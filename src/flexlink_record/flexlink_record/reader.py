@@ -122,6 +122,13 @@ class BagReader:
             self._stream: BinaryIO = self.mcap_path.open("rb")
         except OSError as exc:
             raise BagReadError(f"cannot open {self.mcap_path}: {exc}") from exc
+        head = self._stream.read(8)
+        self._stream.seek(0)
+        if head != b"\x89MCAP0\r\n":
+            self._stream.close()
+            what = "an empty file" if not head else f"bad magic {head!r}"
+            msg = f"{self.mcap_path} is not an MCAP file ({what}): not a bag, nothing to recover"
+            raise BagReadError(msg)
         try:
             self._reader = make_reader(self._stream)
             summary = self._reader.get_summary()

@@ -114,6 +114,10 @@ RECORDER_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec("min_free_bytes", 64 << 20, "Refuse to start with less free disk space [bytes]",
               0, 1 << 50, read_only=True),
+    ParamSpec("reserve_bytes", 1 << 20,
+              "Disk space set aside at start and freed when the disk fills, so the bag can "
+              "still be finalized [bytes]; 0: none",
+              0, 1 << 30, read_only=True),
     ParamSpec("queue_depth", 10000,
               "Depth of each recording subscription's queue [messages]. Fast DDS holds at most "
               "5000 (max_samples) and counts what a full queue refuses as lost; at a depth of "
@@ -267,6 +271,7 @@ class RecorderNode(Node):
             fsync_period_s=p["fsync_period_s"],
             compression=p["compression"],
             min_free_bytes=p["min_free_bytes"],
+            reserve_bytes=p["reserve_bytes"],
         )
         run_file = p["run_metadata_file"]
         extra = load_run_metadata_file(run_file) if run_file else {}
@@ -498,14 +503,32 @@ class RecorderNode(Node):
                 self._node_params, sort_keys=True, default=str
             )
         counts = self.writer.topic_counts()
+        stopped_early = self.failed is not None
+        finalized = True
         try:
             self.writer.close()
         except BagError as exc:
+            finalized = False
             self._fail(str(exc))
-        self.get_logger().info(
-            f"bag {self.bag_path} closed: {sum(counts.values())} messages on {len(counts)} topics"
-        )
+        if not stopped_early and finalized:
+            self.get_logger().info(
+                f"bag {self.bag_path} closed: {sum(counts.values())} messages on "
+                f"{len(counts)} topics"
+            )
+        else:
+            self.get_logger().error(self._early_end(counts, finalized))
         self._log_lost(lost)
+
+    def _early_end(self, counts: dict[str, int], finalized: bool) -> str:
+        """Return the line of a recording that stopped early (disk full): what the bag keeps."""
+        ticks = max((n for t, n in counts.items() if t.endswith("/encoder")), default=0)
+        kept = f"{sum(counts.values())} messages on {len(counts)} topics, {ticks} encoder ticks"
+        if finalized:
+            return f"bag {self.bag_path} finalized after the recording stopped: it keeps {kept}"
+        return (
+            f"bag {self.bag_path} not finalized ({self.failed}): up to {kept} were written; "
+            f"when there is space again run: flexlink bag recover {self.bag_path}"
+        )
 
     def _log_lost(self, lost: dict[str, int]) -> None:
         """Log the per-topic lost totals: a warning when any, else one info line."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -80,6 +80,10 @@ class EpisodeSeries:
         Ticks of the episode present in only one of the two sensor streams.
     first_tick : int
         First tick of the episode in the bag (0 unless the recording joined late).
+    expected_ticks : int or None
+        The episode's length announced by its setpoint (``duration_s / dt``); None: unknown.
+    missing_ticks : int
+        Ticks of the episode's range ``0..last`` not in both sensor streams.
     """
 
     label: str
@@ -94,6 +98,31 @@ class EpisodeSeries:
     episodes: int
     dropped_ticks: int
     first_tick: int = 0
+    expected_ticks: int | None = None
+    missing_ticks: int = 0
+
+    @property
+    def truncated(self) -> bool:
+        """The episode ends before the length its setpoint announced."""
+        last = int(self.tick[-1]) if self.tick.size else -1
+        return self.expected_ticks is not None and last + 1 < self.expected_ticks
+
+    def partial_reason(self) -> str:
+        """Why the episode is partial ("" when complete)."""
+        notes = []
+        if self.truncated and self.expected_ticks is not None:
+            last = int(self.tick[-1]) + 1 if self.tick.size else 0
+            dt = float(np.median(np.diff(self.time_s))) if self.time_s.size > 1 else 1e-3
+            notes.append(
+                f"{last * dt:.3f} s of a {self.expected_ticks * dt:.3f} s episode recorded"
+            )
+        if self.missing_ticks:
+            notes.append(f"{self.missing_ticks} ticks missing")
+        return ", ".join(notes)
+
+
+#: Metrics that need the whole episode (its end): not computable for a truncated one.
+WHOLE_EPISODE_METRICS = ("settling_time_s", "steady_state_error", "final_value")
 
 
 @dataclass(frozen=True)
@@ -115,6 +144,10 @@ class BagReport:
 
         return {
             "bag": self.bag,
+            "complete": not s.partial_reason(),
+            "partial": s.partial_reason(),
+            "expected_ticks": s.expected_ticks,
+            "missing_ticks": s.missing_ticks,
             "label": s.label,
             "episode": s.episode,
             "episodes": s.episodes,
@@ -224,7 +257,7 @@ def load_episode(
         run = reader.run_metadata()
         enc: list[tuple[int, int, float, int]] = []
         sg: list[tuple[int, float]] = []
-        setpoints: list[tuple[int, float, float]] = []
+        setpoints: list[tuple[int, float, float, float]] = []
         topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
         for message, decoded in reader.decoded(topics):
             if message.topic == enc_topic:
@@ -237,7 +270,7 @@ def load_episode(
             else:
                 setpoints.append(
                     (message.log_time_ns, float(decoded.hub_angle_rad),
-                     float(decoded.tip_position_m))
+                     float(decoded.tip_position_m), float(getattr(decoded, "duration_s", 0.0)))
                 )  # fmt: skip
         name = label or _label(run, Path(path))
     if not enc:
@@ -301,6 +334,12 @@ def load_episode(
     if not (link_length_m > 0 and math.isfinite(link_length_m)):
         raise ReportError(f"link_length_m={link_length_m!r} must be a positive number")
     dropped = int(e_t.size + s_t.size - 2 * common.size)
+    first_log = min(r[3] for r in e_rows)
+    announced = [s[3] for s in setpoints if s[0] <= first_log]
+    steps = np.diff(common)
+    dt = float(np.median(np.diff(stamps) / steps) * 1e-9) if steps.size else 0.0
+    duration = announced[-1] if announced else 0.0
+    expected = round(duration / dt) if duration > 0 and dt > 0 else None
     return EpisodeSeries(
         label=name,
         tick=common.astype(np.int64),
@@ -314,6 +353,8 @@ def load_episode(
         episodes=len(e_slices),
         dropped_ticks=dropped,
         first_tick=int(common[0]),
+        expected_ticks=expected,
+        missing_ticks=int(common[-1]) + 1 - int(common.size),
     )
 
 
@@ -324,6 +365,9 @@ def report_bag(path: str | Path, **kwargs: Any) -> BagReport:
     tip = step_metrics(s.time_s, s.tip_position_m, target)
     hub = step_metrics(s.time_s, s.hub_angle_rad, s.theta_d_rad)
     fitness = float(mise_fitness(s.time_s, s.tip_position_m, target))
+    if s.truncated:  # the end is missing: settling, final value and F over T are unknown
+        gone = dict.fromkeys(WHOLE_EPISODE_METRICS, math.nan)
+        tip, hub, fitness = replace(tip, **gone), replace(hub, **gone), math.nan
     return BagReport(str(path), s, tip, hub, fitness)
 
 
@@ -341,23 +385,35 @@ def format_reports(reports: list[BagReport]) -> str:
     heads = [r.series.label for r in reports]
     width = max([len(h) for h in heads] + [12])
     lines = [f"{'Tip position':<22}" + "".join(f"  {h:>{width}}" for h in heads)]
+    na = "not computable"
     for title, key, unit in _ROWS:
         cells = []
         for r in reports:
             value = getattr(r.tip, key)
-            text = "-" if not math.isfinite(value) else f"{value:.4g} {unit}"
+            if r.series.truncated and key in WHOLE_EPISODE_METRICS:
+                text = na
+            else:
+                text = "-" if not math.isfinite(value) else f"{value:.4g} {unit}"
             cells.append(f"  {text:>{width}}")
         lines.append(f"{title:<22}" + "".join(cells))
-    lines.append(
-        f"{'Fitness eq. 4.2':<22}"
-        + "".join(f"  {f'{r.fitness_m2s:.4g} m^2 s':>{width}}" for r in reports)
-    )
+    fit_cells = []
+    for r in reports:
+        text = na if r.series.truncated else f"{r.fitness_m2s:.4g} m^2 s"
+        fit_cells.append(f"  {text:>{width}}")
+    lines.append(f"{'Fitness eq. 4.2':<22}" + "".join(fit_cells))
     hub_cells = []
     for r in reports:
         value = r.hub.settling_time_s
-        text = "-" if not math.isfinite(value) else f"{value:.4g} s"
+        if r.series.truncated:
+            text = na
+        else:
+            text = "-" if not math.isfinite(value) else f"{value:.4g} s"
         hub_cells.append(f"  {text:>{width}}")
     lines.append(f"{'Hub settling (2 %)':<22}" + "".join(hub_cells))
+    for r in reports:
+        reason = r.series.partial_reason()
+        if reason:
+            lines.append(f"PARTIAL {r.series.label}: {reason}")
     return "\n".join(lines)
 
 

@@ -86,6 +86,10 @@ class WriterOptions:
         Chunk compression: ``zstd`` (rosbag2's default), ``lz4`` or ``none``.
     min_free_bytes : int
         Refuse to start when the file system has less free space than this [bytes].
+    reserve_bytes : int
+        Set this much disk space aside at start (a file ``.reserve`` in the bag directory) and
+        free it when a write fails, so that a full disk still leaves room to finish the file
+        (the last chunk, summary, footer) and write ``metadata.yaml`` [bytes]; 0: none.
     """
 
     chunk_size_bytes: int = 1 << 20
@@ -93,6 +97,7 @@ class WriterOptions:
     fsync_period_s: float = 1.0
     compression: str = "zstd"
     min_free_bytes: int = 64 << 20
+    reserve_bytes: int = 0
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
@@ -106,6 +111,8 @@ class WriterOptions:
             raise ValueError(f"fsync_period_s={self.fsync_period_s} is not in [0, 3600] s")
         if self.min_free_bytes < 0:
             raise ValueError(f"min_free_bytes={self.min_free_bytes} is negative")
+        if self.reserve_bytes < 0:
+            raise ValueError(f"reserve_bytes={self.reserve_bytes} is negative")
 
 
 @dataclass
@@ -171,6 +178,9 @@ class BagWriter:
         self._fsync_thread: threading.Thread | None = None
         self._fsync_error: OSError | None = None
         self._chunk_duration = self.options.chunk_duration_s
+        self.reserve_path = self.path / ".reserve"
+        #: Set when a write failed (disk full): what went wrong. The file then needs the reserve.
+        self.write_error: str | None = None
         self._open()
 
     # -- life cycle ------------------------------------------------------------------------
@@ -192,6 +202,9 @@ class BagWriter:
         try:
             self.path.mkdir()
             self._stream = self.mcap_path.open("xb")
+            if self.options.reserve_bytes:
+                with self.reserve_path.open("wb") as reserve:
+                    os.posix_fallocate(reserve.fileno(), 0, self.options.reserve_bytes)
         except FileExistsError as exc:
             raise BagExistsError(f"bag {self.path} already exists; refusing to overwrite") from exc
         except OSError as exc:
@@ -228,7 +241,24 @@ class BagWriter:
         try:
             return action()
         except OSError as exc:
-            raise BagWriteError(f"writing bag {self.path} failed: {exc}") from exc
+            raise self._failed(exc) from exc
+
+    def _failed(self, exc: OSError) -> BagWriteError:
+        """Note a failed write (frees the reserve) and return the error to raise."""
+        if self.write_error is None:
+            self.write_error = str(exc)
+        self.release_reserve()
+        return BagWriteError(f"writing bag {self.path} failed: {exc}")
+
+    def release_reserve(self) -> bool:
+        """Delete the reserve file (its space is free again); True when there was one."""
+        try:
+            self.reserve_path.unlink()
+        except FileNotFoundError:
+            return False
+        except OSError:
+            return False
+        return True
 
     def _live(self) -> Writer:
         if self._writer is None:
@@ -319,7 +349,7 @@ class BagWriter:
                 log_time_ns if publish_time_ns is None else publish_time_ns,
             )
         except OSError as exc:
-            raise BagWriteError(f"writing bag {self.path} failed: {exc}") from exc
+            raise self._failed(exc) from exc
         record.message_count += 1
         state = self._state
         if state.count == 0 or log_time_ns < state.start_ns:
@@ -364,7 +394,7 @@ class BagWriter:
             self.flush_chunk()
         if self._fsync_error is not None:
             error, self._fsync_error = self._fsync_error, None
-            raise BagWriteError(f"writing bag {self.path} failed: {error}")
+            raise self._failed(error)
 
     def flush_chunk(self) -> None:
         """Close the open chunk now and write it (and its message indexes) to the file."""
@@ -388,7 +418,7 @@ class BagWriter:
                 os.fsync(stream.fileno())
                 self._last_fsync = time.monotonic()
         except OSError as exc:
-            raise BagWriteError(f"writing bag {self.path} failed: {exc}") from exc
+            raise self._failed(exc) from exc
 
     def _fsync_loop(self, fd: int, period_s: float) -> None:
         while not self._fsync_stop.wait(period_s):
@@ -420,22 +450,29 @@ class BagWriter:
     def close(self) -> None:
         """Finish the MCAP file (last chunk, summary, footer), fsync it, write metadata.yaml.
 
-        Idempotent. A failure (e.g. disk full) raises :class:`BagWriteError` after closing the
-        file; ``flexlink bag recover`` then restores what reached the disk.
+        Idempotent. The reserve (``reserve_bytes``) is freed first, so after a full disk the
+        bytes still buffered (a failed write keeps them) and the summary usually fit. A failure
+        (the disk still full) raises :class:`BagWriteError` after closing the file, whatever its
+        buffer held; ``flexlink bag recover`` then restores what reached the disk.
         """
         writer, self._writer = self._writer, None
         stream, self._stream = self._stream, None
         if writer is None or stream is None:
+            self.release_reserve()
             return
         self._fsync_stop.set()
         if self._fsync_thread is not None:
             self._fsync_thread.join()
+        self.release_reserve()
         try:
             writer.finish()
             stream.flush()
             os.fsync(stream.fileno())
         except OSError as exc:
-            stream.close()
+            try:
+                stream.close()  # flushes again; the bytes that do not fit are dropped
+            except OSError:
+                pass
             raise BagWriteError(f"finishing bag {self.path} failed: {exc}") from exc
         stream.close()
         try:

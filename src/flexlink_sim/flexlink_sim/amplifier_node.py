@@ -36,9 +36,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import SetBool
 
-from flexlink_msgs.msg import MotorCommand, MotorDrive
+from flexlink_msgs.msg import MotorCommand, MotorDrive, Setpoint
 from flexlink_sim.node_support import (
     COMMAND_QOS,
+    GRAPH_ID_PARAM,
+    LATCHED_QOS,
     ParamSpec,
     declare_parameters,
     diagnostic_status,
@@ -99,6 +101,7 @@ AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
         high=60.0,
         read_only=True,
     ),
+    GRAPH_ID_PARAM,
 )
 
 
@@ -127,6 +130,12 @@ class AmplifierNode(Node):
             MotorDrive.MODE_CURRENT if v["mode"] == "current" else MotorDrive.MODE_VOLTAGE
         )
         self.command_limit_v = float(v["command_limit_v"])
+        self.graph_id = int(v["graph_id"])
+        # The last tick of the current episode (from the latched setpoint's duration_s): once it
+        # is answered the watchdog is disarmed, so a normal end of a realtime episode (the
+        # commands stop) is no fault. None: the episode runs until stopped.
+        self.end_tick: int | None = None
+        self.sample_rate_hz = float(v["sample_rate_hz"])
         self.enabled = bool(v["start_enabled"])
         self.armed = False  # fed at least once since enabling
         self.fault = ""
@@ -135,7 +144,7 @@ class AmplifierNode(Node):
         # the fields of each recent normal answer, by (tick, stamp): a repeated tick gets them again
         self.answers: OrderedDict[tuple[int, int], _Answer] = OrderedDict()
         # one message, refilled for every drive (cheaper than building one per tick)
-        self._m_drive = MotorDrive(mode=self.mode_code)
+        self._m_drive = MotorDrive(mode=self.mode_code, graph_id=self.graph_id)
         self._m_drive.header.frame_id = "hub"
         self.counters = {
             "commands": 0,
@@ -144,10 +153,13 @@ class AmplifierNode(Node):
             "saturated": 0,
             "watchdog_trips": 0,
             "enables": 0,
+            "other_graph_commands": 0,
+            "episode_ends": 0,
         }
         self.pub_drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(MotorCommand, "motor_voltage", self._on_command, COMMAND_QOS)
+        self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wd_timer = self.create_timer(
@@ -202,7 +214,15 @@ class AmplifierNode(Node):
         msg.fault_reason = fault
         self.pub_drive.publish(msg)
 
+    def _on_setpoint(self, msg: Setpoint) -> None:
+        duration = float(msg.duration_s)
+        ticks = round(duration * self.sample_rate_hz) if math.isfinite(duration) else 0
+        self.end_tick = ticks - 1 if ticks > 0 else None
+
     def _on_command(self, msg: MotorCommand) -> None:
+        if msg.graph_id != self.graph_id:
+            self.counters["other_graph_commands"] += 1  # another graph's controller: ignored
+            return
         tick = int(msg.tick)
         key = (tick, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
         cached = self.answers.get(key)
@@ -245,7 +265,12 @@ class AmplifierNode(Node):
             return
         self.watchdog.feed(self._now_s())
         self._wd_timer.reset()  # the check comes one timeout after the newest command
-        self.armed = True
+        if self.end_tick is not None and tick >= self.end_tick:
+            if self.armed:
+                self.counters["episode_ends"] += 1
+            self.armed = False  # the episode's last tick: its commands end here, no fault
+        else:
+            self.armed = True
         # u is finite and within the limit (checked above): the library's lean path
         value, saturated = self.amp.drive_one(u)
         if saturated:

@@ -44,6 +44,7 @@ from rclpy.signals import SignalHandlerOptions
 
 __all__ = [
     "COMMAND_QOS",
+    "GRAPH_ID_PARAM",
     "LATCHED_QOS",
     "SENSOR_QOS",
     "NodeRuntime",
@@ -131,6 +132,22 @@ class ParamSpec:
         if self.choices and value not in self.choices:
             return f"{self.name}={value!r} is not one of {', '.join(self.choices)}"
         return None
+
+
+#: The graph a node belongs to: the controller puts it into every ``MotorCommand``, the amplifier
+#: answers only commands of its own graph and puts it into every ``MotorDrive``, and the plant
+#: applies only drives of its own graph, so two graphs that share a ROS domain by mistake never
+#: drive each other's arm. ``flexlink up`` and ``sim.launch.py`` give each graph a random id; the
+#: default 0 is the id of nodes started by hand.
+GRAPH_ID_PARAM = ParamSpec(
+    "graph_id",
+    0,
+    "id of this node's graph: motor_voltage/motor_drive of another graph id are ignored and "
+    "counted (flexlink up sets a random one; 0 for nodes started by hand)",
+    low=0,
+    high=2**31 - 1,
+    read_only=True,
+)
 
 
 def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> dict[str, Any]:

@@ -291,8 +291,13 @@ def preset_path(name_or_path: str | os.PathLike[str]) -> Path:
         When the file does not exist.
     """
     text = os.fspath(name_or_path)
-    if text.endswith((".yaml", ".yml")) or os.sep in text or "/" in text:
+    if text.endswith((".yaml", ".yml")) or os.sep in text or "/" in text or Path(text).is_dir():
         path = Path(text)
+        if path.is_dir():
+            raise PresetError(
+                f"preset {path} is a directory, not a preset file (give a .yaml file or a "
+                "preset name such as link1)"
+            )
         if not path.is_file():
             raise PresetError(f"preset file {path} does not exist")
         return path

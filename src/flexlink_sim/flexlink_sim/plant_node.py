@@ -53,6 +53,7 @@ from flexlink_msgs.msg import (
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 from flexlink_sim.node_support import (
     COMMAND_QOS,
+    GRAPH_ID_PARAM,
     LATCHED_QOS,
     SENSOR_QOS,
     NodeRuntime,
@@ -185,6 +186,7 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
         high=60.0,
         read_only=True,
     ),
+    GRAPH_ID_PARAM,
 )
 
 _CLOCK_QOS = QoSProfile(depth=1)  # reliable, keep last 1 (rclpy's /clock subscriber is best effort)
@@ -205,6 +207,7 @@ class PlantNode(Node):
         self.dt_s = 1.0 / float(v["sample_rate_hz"])
         self.dt_ns = round(self.dt_s * 1e9)
         self.mode = str(v["mode"])
+        self.graph_id = int(v["graph_id"])
         self._build_physics()
 
         self.pub_encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
@@ -264,6 +267,7 @@ class PlantNode(Node):
             "rejected_drives": 0,
             "stale_drives": 0,
             "foreign_drives": 0,
+            "other_graph_drives": 0,
             "limit_ticks": 0,
             "limit_hits": 0,
         }
@@ -318,6 +322,11 @@ class PlantNode(Node):
 
     def _on_drive(self, msg: MotorDrive) -> None:
         now = time.perf_counter()
+        if msg.graph_id != self.graph_id:
+            # Another graph's amplifier on this ROS domain: never applied, counted (an episode
+            # that saw one fails, docs/graph.md "One graph per domain").
+            self.counters["other_graph_drives"] += 1
+            return
         tick = int(msg.tick)
         value = float(msg.current_a if msg.mode == MotorDrive.MODE_CURRENT else msg.voltage_v)
         if msg.mode != self.drive_mode or not math.isfinite(value):
@@ -389,6 +398,7 @@ class PlantNode(Node):
                     header=self._header_stamp(self._now_ns_for_tick(0)),
                     hub_angle_rad=setpoint,
                     tip_position_m=self.link_length_m * setpoint,
+                    duration_s=duration,
                 )
             )
             response.success = True
@@ -414,6 +424,17 @@ class PlantNode(Node):
             return response
         if duration <= 0.0:
             duration = self.duration_s
+        elif duration != self.duration_s:
+            # the latched setpoint tells the amplifier (and recorder) the episode's length
+            self.duration_s = duration
+            self.pub_setpoint.publish(
+                Setpoint(
+                    header=self._header_stamp(self._now_ns_for_tick(0)),
+                    hub_angle_rad=self.setpoint_rad,
+                    tip_position_m=self.link_length_m * self.setpoint_rad,
+                    duration_s=duration,
+                )
+            )
         n_ticks = round(duration / self.dt_s) if duration > 0 else sys.maxsize
         self.ready = False
         try:
@@ -594,6 +615,7 @@ class PlantNode(Node):
             "rejected_drives",
             "stale_drives",
             "foreign_drives",
+            "other_graph_drives",
             "limit_ticks",
             "limit_hits",
         ):

@@ -151,6 +151,24 @@ def save_checkpoint(path: Path, state: dict[str, Any], settings: dict[str, Any])
     os.replace(tmp, path)
 
 
+def _differences(saved: Any, now: Any, prefix: str = "") -> list[str]:
+    """Return ``key: saved -> now`` for every leaf where two JSON values differ."""
+    if isinstance(saved, dict) and isinstance(now, dict):
+        out: list[str] = []
+        for key in sorted(set(saved) | set(now), key=str):
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in saved:
+                out.append(f"{name}: not in the checkpoint, now {now[key]!r}")
+            elif key not in now:
+                out.append(f"{name}: {saved[key]!r} in the checkpoint, not set now")
+            else:
+                out += _differences(saved[key], now[key], name)
+        return out
+    if saved != now:
+        return [f"{prefix or 'settings'}: {saved!r} in the checkpoint, now {now!r}"]
+    return []
+
+
 def load_checkpoint(path: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
     """Return the state saved at ``path`` (None if absent); refuse other settings."""
     if not path.exists():
@@ -160,10 +178,13 @@ def load_checkpoint(path: Path, settings: dict[str, Any]) -> dict[str, Any] | No
         saved, state = data["settings"], data["state"]
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise TuningError(f"corrupt checkpoint {path}: {exc}") from exc
-    if saved != json.loads(json.dumps(settings)):
+    now = json.loads(json.dumps(settings))
+    if saved != now:
+        changed = _differences(saved, now)
         raise TuningError(
-            f"checkpoint {path} was written with other settings ({saved}); "
-            "use another --out directory or the same settings"
+            f"checkpoint {path} was written with other settings ({'; '.join(changed[:8])}"
+            f"{'; ...' if len(changed) > 8 else ''}); use another --out directory or the same "
+            "settings"
         )
     return dict(state)
 

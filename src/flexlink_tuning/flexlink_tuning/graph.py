@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -151,6 +151,9 @@ class GraphEvaluator:
         self._reset = node.create_client(ResetEpisode, f"{ns}/plant/reset_episode")
         self._run = node.create_client(RunEpisode, f"{ns}/plant/run_episode")
         self._params = AsyncParameterClient(node, f"{ns}/controller")
+        self._plant_params = {
+            name: AsyncParameterClient(node, f"{ns}/{name}") for name in ("plant", "driver")
+        }
         self._enc: dict[int, float] = {}
         self._sg: dict[int, float] = {}
         self._sat: dict[int, bool] = {}
@@ -216,6 +219,31 @@ class GraphEvaluator:
                 return
             self.executor.spin_once(timeout_sec=0.05)
         raise GraphError(f"graph not up after {limit:.0f} s: missing {', '.join(missing)}")
+
+    def plant_parameters(
+        self, names: tuple[str, ...] = ("preset", "model"), timeout_s: float | None = None
+    ) -> dict[str, Any]:
+        """Return the running plant's (or driver's) parameters ``names`` (its parameter service).
+
+        Raises
+        ------
+        GraphError
+            When neither ``<ns>/plant`` nor ``<ns>/driver`` answers within ``timeout_s``.
+        """
+        limit = self.timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            for client in self._plant_params.values():
+                if client.services_are_ready():
+                    resp = self._spin_until(
+                        client.get_parameters(list(names)), "plant get_parameters", limit
+                    )
+                    return {
+                        n: parameter_value_to_python(v)
+                        for n, v in zip(names, resp.values, strict=False)
+                    }
+            self.executor.spin_once(timeout_sec=0.05)
+        raise GraphError(f"the plant's parameter service did not answer within {limit:.0f} s")
 
     def set_gains(self, gains: NDArray[np.float64]) -> None:
         """Set ``kp, kd, kf`` (and ``theta_d``) on the controller; raise naming a refusal.
@@ -390,6 +418,13 @@ class GraphBackend:
         )
         self._waited = False
 
+    def plant_parameters(self) -> dict[str, Any]:
+        """Return the running plant's ``preset`` and ``model`` (waits for the graph first)."""
+        if not self._waited:
+            self.evaluator.wait_for_graph()
+            self._waited = True
+        return self.evaluator.plant_parameters()
+
     def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
         """Fitness ``(N,)`` of ``(N, 3)`` gains on the graph."""
         if not self._waited:
@@ -441,6 +476,13 @@ class MultiGraphBackend:
             self._pool.submit(b, c) for b, c in zip(self.backends, chunks, strict=True) if len(c)
         ]
         return np.concatenate([f.result() for f in futures]) if futures else np.zeros(0)
+
+    def plant_parameters(self) -> dict[str, Any]:
+        """Return the plants' ``preset`` and ``model``; GraphError when the graphs disagree."""
+        seen = [b.plant_parameters() for b in self.backends]
+        if any(s != seen[0] for s in seen[1:]):
+            raise GraphError(f"the graphs run different plants: {seen}")
+        return seen[0]
 
     def close(self) -> None:
         """Close every backend and the thread pool."""

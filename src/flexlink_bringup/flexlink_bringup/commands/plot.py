@@ -92,6 +92,12 @@ def main(args: argparse.Namespace) -> int:
             raise CommandError(f"bag {args.bag} does not exist")
         data = collect_bag(args.bag, namespace=args.namespace, time_source=args.time_source)
         title = args.title or f"flexlink: {args.bag}"
+        from flexlink_record.info import partial_note  # noqa: PLC0415
+
+        note = partial_note(args.bag)
+        if note:  # an episode shorter than announced or with missing ticks is labelled
+            title = f"{title}\n{note}"
+            print(f"{args.bag}: {note}")
     else:
         from flexlink_record.live_plot import collect_live, show_live  # noqa: PLC0415
 

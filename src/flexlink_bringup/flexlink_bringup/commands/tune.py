@@ -96,6 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``flexlink tune``; returns the exit code."""
+    if not 0 <= args.seed < 2**63:
+        raise ValueError(f"--seed {args.seed} must be an integer >= 0 (numpy's default_rng)")
+    if args.budget is not None and args.budget < 1:
+        raise ValueError(f"--budget {args.budget} must be >= 1 episode")
     settings = load_tuning_settings(args.settings)
     overrides = {k: v for k, v in (("preset", args.preset), ("model", args.model)) if v}
     if overrides:
@@ -128,6 +132,12 @@ def main(args: argparse.Namespace) -> int:
         else:
             backend = GraphBackend(settings.episode, settings.fitness, **common)
         close_backend = backend.close
+        try:
+            settings = _match_the_graph(settings, backend.plant_parameters(), args)
+            backend_episode(backend, settings.episode)
+        except BaseException:
+            close_backend()
+            raise
     executor, chunks, close = make_executor(kind, workers=args.workers, scheduler=args.scheduler)
     evaluate = PoolEvaluator(backend, executor, chunks)
     max_it = (
@@ -136,6 +146,7 @@ def main(args: argparse.Namespace) -> int:
         else settings.bfo.n_chemotactic * settings.bfo.n_reproduction * settings.bfo.n_elimination
     )
     show = not args.no_progress and sys.stderr.isatty()
+    lines = not args.no_progress and not show  # not on a terminal: one line per iteration
     try:
         if show:
             with Progress(
@@ -170,6 +181,16 @@ def main(args: argparse.Namespace) -> int:
                     plots=not args.no_plots,
                 )
         else:
+
+            def progress_line(rec: dict[str, Any]) -> None:
+                print(
+                    f"[flexlink tune] {args.method} {args.backend}: iteration "
+                    f"{rec['iteration'] + 1}/{max_it}, {rec['evaluations']} episodes, best F "
+                    f"{rec['best_fitness']:.4g} m^2 s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
             summary = tune(
                 args.method,
                 evaluate,
@@ -178,6 +199,7 @@ def main(args: argparse.Namespace) -> int:
                 settings=settings,
                 seed=args.seed,
                 budget=args.budget,
+                callback=progress_line if lines else None,
                 plots=not args.no_plots,
             )
     finally:
@@ -196,3 +218,54 @@ def main(args: argparse.Namespace) -> int:
         )
         print(f"gains: {summary['out']['gains']}")
     return 0
+
+
+def _same_preset(a: str, b: str) -> bool:
+    """Whether two preset names/paths name the same preset file."""
+    if a == b:
+        return True
+    from flexlink_sim.params import PresetError, preset_path  # noqa: PLC0415
+
+    try:
+        return preset_path(a).resolve() == preset_path(b).resolve()
+    except PresetError:
+        return False
+
+
+def _match_the_graph(settings: Any, plant: dict[str, Any], args: argparse.Namespace) -> Any:
+    """Return ``settings`` with the running plant's preset and model, or refuse a mismatch.
+
+    A ``--preset``/``--model`` flag that differs from the running plant is an error (the
+    tuner would score one arm and label it as another); a value that only came from the
+    settings file is replaced by the plant's, with a line saying so.
+    """
+    changes: dict[str, str] = {}
+    for key, flag in (("preset", args.preset), ("model", args.model)):
+        running = plant.get(key)
+        if not isinstance(running, str) or not running:
+            continue
+        wanted = str(getattr(settings.episode, key))
+        same = _same_preset(wanted, running) if key == "preset" else wanted == running
+        if same:
+            continue
+        if flag:
+            raise ValueError(
+                f"--{key} {flag} does not match the running graph's plant ({key} {running!r}); "
+                f"start the graph with that {key} or leave --{key} out to tune the running one"
+            )
+        print(
+            f"[flexlink tune] the running plant has {key} {running!r}; the settings said "
+            f"{wanted!r}: tuning for {running!r}",
+            file=sys.stderr,
+            flush=True,
+        )
+        changes[key] = running
+    if not changes:
+        return settings
+    return dataclasses.replace(settings, episode=dataclasses.replace(settings.episode, **changes))
+
+
+def backend_episode(backend: Any, episode: Any) -> None:
+    """Give the graph backend(s) the episode settings adopted from the running plant."""
+    for b in getattr(backend, "backends", [backend]):
+        b.evaluator.episode = episode

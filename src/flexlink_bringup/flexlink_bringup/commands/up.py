@@ -21,17 +21,18 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 from flexlink_bringup.graph import (
     GraphOptions,
     graph_processes,
     make_run_dir,
+    new_graph_id,
     params_files,
     params_for,
     write_overrides,
 )
+from flexlink_bringup.interrupt import Interrupt, Interrupted, bounded
 from flexlink_bringup.launcher import Launcher, LaunchError
 
 
@@ -118,6 +119,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="how long to wait for the graph to come up (default 60)",
     )
     parser.add_argument("--quiet", action="store_true", help="hide the nodes' log output")
+    parser.add_argument(
+        "--discovery-wait",
+        type=float,
+        default=_env_float("FLEXLINK_DISCOVERY_WAIT_S", DISCOVERY_WAIT_S),
+        metavar="S",
+        help="listen this long for a flexlink graph already on the ROS domain before starting "
+        f"(refused when one is seen; default {DISCOVERY_WAIT_S:g}, or $FLEXLINK_DISCOVERY_WAIT_S)",
+    )
+    parser.add_argument(
+        "--max-late-fraction",
+        type=float,
+        default=0.25,
+        metavar="F",
+        help="realtime: the episode FAILS when more than this fraction of its ticks are late "
+        "(default 0.25)",
+    )
+    parser.add_argument(
+        "--max-saturation",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="the episode FAILS when the amplifier clips the command longer than this in a row "
+        "[s] (default 0.5)",
+    )
+
+
+#: How long ``flexlink up`` listens for another graph before starting [s]: discovery of a
+#: running graph took up to ~3 s on the 2-core machine under load (docs/graph.md).
+DISCOVERY_WAIT_S = 4.0
+
+
+def _env_float(name: str, default: float) -> float:
+    try:
+        return float(os.environ.get(name, default))
+    except ValueError:
+        return default
 
 
 def _scenario(args: argparse.Namespace) -> str:
@@ -130,16 +167,15 @@ def _scenario(args: argparse.Namespace) -> str:
     return "_".join(parts)
 
 
-class _TerminatedError(Exception):
-    """SIGTERM arrived: unwind (the launcher stops the children on the way out)."""
+#: Processes of the graph whose exit does not end an episode (it is one of its faults).
+_OPTIONAL = ("recorder", "foxglove_bridge")
+
+#: Set when a clean-up thread was left behind (bounded): main ends the process with os._exit.
+_STUCK: list[str] = []
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    raise _TerminatedError()
-
-
-def main(args: argparse.Namespace) -> int:
-    """Run ``flexlink up``; return the exit code (0: episode ran and succeeded)."""
+def _check_flags(args: argparse.Namespace) -> None:
+    """Raise ValueError naming the first bad flag value."""
     if not math.isfinite(args.duration) or args.duration <= 0:
         raise ValueError(f"--duration {args.duration!r} must be a finite number > 0")
     for name in ("setpoint", "initial"):
@@ -148,8 +184,33 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name} {value!r} is not a finite number")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ValueError(f"--domain-id {args.domain_id} is not in 0..232")
+    if not (math.isfinite(args.discovery_wait) and 0 <= args.discovery_wait <= 60):
+        raise ValueError(f"--discovery-wait {args.discovery_wait!r} is not in 0..60 s")
+    if not (math.isfinite(args.max_late_fraction) and 0 <= args.max_late_fraction <= 1):
+        raise ValueError(f"--max-late-fraction {args.max_late_fraction!r} is not in 0..1")
+    if not (math.isfinite(args.max_saturation) and args.max_saturation >= 0):
+        raise ValueError(f"--max-saturation {args.max_saturation!r} must be a number >= 0")
+
+
+def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
+    """Refuse --setpoint and --initial outside the preset's limit switches (before start-up)."""
+    from flexlink_sim.params import load_preset  # noqa: PLC0415
+
+    plant = params_for(files, "driver" if args.plant == "driver" else "plant")
+    preset = args.preset if args.preset is not None else str(plant.get("preset", "link1"))
+    limits = load_preset(preset).limits
+    for flag, value in (("--setpoint", args.setpoint), ("--initial", args.initial)):
+        if not limits.low_rad <= value <= limits.high_rad:
+            raise ValueError(
+                f"{flag} {value!r} rad is outside the limit switches of preset {preset!r} "
+                f"[{limits.low_rad}, {limits.high_rad}] rad"
+            )
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``flexlink up``; return the exit code (0: episode ran and succeeded)."""
+    _check_flags(args)
     scenario = _scenario(args)
-    run_dir = make_run_dir(args.runs_dir, scenario)
     opts = GraphOptions(
         mode=args.mode,
         plant=args.plant,
@@ -159,10 +220,50 @@ def main(args: argparse.Namespace) -> int:
         gains=args.gains,
         preset=args.preset,
         model=args.model,
-        run_dir=run_dir.resolve() if args.record else None,
         scenario=scenario,
+        graph_id=new_graph_id(),
     )
     opts.validate()
+    # Every parameter file is checked against the nodes' schemas, and the angles against the
+    # preset, before anything starts or a run directory is made.
+    from flexlink_bringup.param_check import check_params_files  # noqa: PLC0415 (imports rclpy)
+
+    given = params_files(opts, None)
+    check_params_files(given)
+    _check_angles(args, given)
+    with Interrupt(log=_log) as interrupt:
+        try:
+            code = _up(args, opts, scenario, interrupt)
+        except Interrupted as exc:
+            _log(f"{signal.Signals(exc.signum).name}: graph stopped")
+            code = exc.code
+            # Every child has stopped; tearing down this interpreter (rclpy, the middleware)
+            # took ~1 s more on a loaded machine: after a signal, leave at once.
+            _STUCK.append("interrupted")
+    if _STUCK:  # a clean-up thread still runs in rclpy: do not wait for it at exit
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _up(args: argparse.Namespace, opts: GraphOptions, scenario: str, interrupt: Interrupt) -> int:
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
+
+    interrupt.check()
+    others = running_graph_nodes(
+        domain_id=args.domain_id, wait_s=args.discovery_wait, stop_check=interrupt.check
+    )
+    if others:
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        raise ChildProcessError(
+            f"another flexlink graph runs on ROS_DOMAIN_ID={domain} ({', '.join(others)}); "
+            "stop it or pick a free domain with --domain-id N"
+        )
+    run_dir = make_run_dir(args.runs_dir, scenario)
+    opts.run_dir = run_dir.resolve() if args.record else None
     if args.record:
         run_dir.mkdir(parents=True)
         params_dir = run_dir
@@ -172,46 +273,43 @@ def main(args: argparse.Namespace) -> int:
     files = params_files(opts, overrides)
     # The children inherit the middleware settings that cli.main put into this environment
     # (graph_environment: the Fast DDS transport profile), like this process's episode client.
-    if args.domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     env = dict(os.environ)
     specs = graph_processes(opts, files)
-    from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
-
-    others = running_graph_nodes(domain_id=args.domain_id)
-    if others:
-        domain = os.environ.get("ROS_DOMAIN_ID", "0")
-        raise ChildProcessError(
-            f"another flexlink graph runs on ROS_DOMAIN_ID={domain} ({', '.join(others)}); "
-            "stop it or pick a free domain with --domain-id N"
-        )
     out = subprocess_devnull() if args.quiet else None
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    launcher = Launcher(specs, env=env, log=_log, stdout=out, stderr=out)
+    interrupt.on_force.append(launcher.kill_all)
     try:
-        with Launcher(specs, env=env, log=_log, stdout=out, stderr=out) as launcher:
+        try:
+            launcher.start()
+            interrupt.check()
             if args.forever:
                 _log("graph up; Ctrl-C to stop")
                 while not launcher.exited():
-                    time.sleep(0.2)
+                    interrupt.check()
+                    time.sleep(0.1)
                 _log(f"a node exited: {launcher.exited()}")
                 return 1
-            code = _episode(args, launcher, files, run_dir if args.record else None)
+            code, faults = _episode(
+                args, launcher, files, run_dir if args.record else None, interrupt
+            )
             recorded = args.record and "recorder" not in launcher.skipped
-        # The children have stopped: the recorder has closed its bag.
+        finally:
+            launcher.signals_seen = 1 if interrupt.requested else 0
+            launcher.stop()
+        if launcher.stop_signal is not None:
+            raise Interrupted(launcher.stop_signal)
+        # The children have stopped: the recorder has closed its bag. From here on only
+        # Python code runs, so a signal may raise at once.
+        interrupt.raising = True
+        interrupt.check()
         if recorded and args.report:
             _bag_report(run_dir)
             _plot(run_dir, scenario)
+        if args.report and faults:
+            print(f"  these metrics are of a FAILED episode: {'; '.join(faults)}")
         return code
-    except _TerminatedError:
-        _log("SIGTERM: graph stopped")
-        return 143
-    except KeyboardInterrupt:
-        _log("interrupted: graph stopped")
-        return 130
     except LaunchError as exc:
         raise OSError(str(exc)) from exc
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def subprocess_devnull() -> int:
@@ -226,22 +324,31 @@ def _log(line: str) -> None:
 
 
 def _episode(
-    args: argparse.Namespace, launcher: Launcher, files: list[Path], run_dir: Path | None
-) -> int:
+    args: argparse.Namespace,
+    launcher: Launcher,
+    files: list[Path],
+    run_dir: Path | None,
+    interrupt: Interrupt,
+) -> tuple[int, list[str]]:
+    """Run the episode on the started graph; print it; return (exit code, faults)."""
     from flexlink_bringup.episode import (  # noqa: PLC0415
         EpisodeClient,
         EpisodeError,
+        FaultBounds,
+        episode_faults,
         init_context,
         make_executor,
     )
 
     context = init_context(domain_id=args.domain_id)
     client = EpisodeClient(context=context)
+    client.stop_check = interrupt.check
     executor = make_executor(context)
     executor.add_node(client)
     try:
         deadline = time.monotonic() + args.startup_timeout
         while True:
+            interrupt.check()
             dead = launcher.exited()
             if dead:
                 raise ChildProcessError(
@@ -265,7 +372,9 @@ def _episode(
         )
 
         def _check() -> None:
-            dead = launcher.exited()
+            # the graph's own nodes; a recorder or viewer that stops (disk full) does not stop
+            # the episode, it is a fault of it (below)
+            dead = {n: c for n, c in launcher.exited().items() if n not in _OPTIONAL}
             if dead:
                 raise ChildProcessError(f"a node exited during the episode (return codes {dead})")
 
@@ -279,13 +388,27 @@ def _episode(
     except EpisodeError as exc:
         raise TimeoutError(str(exc)) from exc
     finally:
-        executor.remove_node(client)
-        client.destroy_node()
-        executor.shutdown(timeout_sec=0.5)
-        context.try_shutdown()
+
+        def _cleanup() -> None:
+            executor.remove_node(client)
+            client.destroy_node()
+            executor.shutdown(timeout_sec=0.5)
+            context.try_shutdown()
+
+        if not bounded(_cleanup, 1.0, "the episode client's clean-up", _log):
+            _STUCK.append("episode client")
+    bounds = FaultBounds(
+        max_late_fraction=args.max_late_fraction, max_saturation_s=args.max_saturation
+    )
+    faults = episode_faults(result, bounds)
+    stopped = {n: c for n, c in launcher.exited().items() if n in _OPTIONAL}
+    if "recorder" in stopped:
+        faults.append(
+            f"the recorder stopped during the episode (exit code {stopped['recorder']}; its "
+            "message above): the bag holds only part of it"
+        )
     stats = result.stats
-    reason = stats.get("reason") or result.message
-    print(f"episode: {'ok' if result.success else 'FAILED: ' + str(reason)}")
+    print("episode: ok" if not faults else f"episode: FAILED ({'; '.join(faults)})")
     print(
         f"  ticks {result.ticks}, late ticks {result.late_ticks}, wall time "
         f"{result.wall_time_s:.3f} s ({stats.get('speed_x_realtime', math.nan):.2f}x real time)"
@@ -299,15 +422,23 @@ def _episode(
             print(f"  {label}: p50 {s['p50']:.0f} us, p99 {s['p99']:.0f} us, max {s['max']:.0f} us")
     if result.faults:
         print(f"  amplifier faults: {'; '.join(result.faults)}")
+    if result.saturated_ticks:
+        print(
+            f"  amplifier saturated: {result.saturated_ticks} ticks, longest "
+            f"{result.longest_saturation_s:.3f} s in a row"
+        )
     print(f"  ground truth received: {result.tick.size} of {result.ticks} ticks")
     if args.report:
         _report(result)
+        if faults:
+            print(f"  these metrics are of a FAILED episode: {'; '.join(faults)}")
     if run_dir is not None:
         if "recorder" in launcher.skipped:
             print(f"  parameters: {run_dir} (no bag: the recorder is not installed)")
         else:
             print(f"  bag: {run_dir / 'bag'}; parameters: {run_dir}")
-    return 0 if result.success else 1
+    sys.stdout.flush()
+    return (1 if faults else 0), faults
 
 
 def _plot(run_dir: Path, scenario: str) -> None:
@@ -318,8 +449,12 @@ def _plot(run_dir: Path, scenario: str) -> None:
         print("  plot: skipped (flexlink_record.plot is not installed)")
         return
     try:
+        from flexlink_record.info import partial_note  # noqa: PLC0415
+
         data = collect_bag(run_dir / "bag", namespace="/flexlink")
-        path = save_png(render(data, title=scenario), run_dir / "plot.png")
+        note = partial_note(run_dir / "bag")
+        title = f"{scenario}\n{note}" if note else scenario
+        path = save_png(render(data, title=title), run_dir / "plot.png")
     except (ValueError, OSError) as exc:
         print(f"  plot: not drawn ({exc})")
         return

@@ -1,0 +1,177 @@
+"""Issue 21, reproductions 2 and 3: an episode with a fault ends FAILED, a normal one logs no error.
+
+Real processes (``flexlink up``); the fault is provoked from outside: the controller process is
+stopped (SIGSTOP) for 0.2 s in the middle of a realtime episode, so the amplifier's watchdog cuts
+the drive, as it did when a live plot starved the graph. The rules of :func:`episode_faults`
+(limit switch, saturation held, late ticks, another graph's drives) are checked on results
+built by hand.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+from flexlink_bringup.episode import EpisodeResult, FaultBounds, _saturation, episode_faults
+from graph_harness import GA_GAINS
+
+
+def _result(**kw: object) -> EpisodeResult:
+    base: dict[str, object] = {
+        "success": True,
+        "message": "{}",
+        "stats": {"mode": "realtime", "limit_hits": 0, "other_graph_drives": 0},
+        "ticks": 2000,
+        "late_ticks": 10,
+        "wall_time_s": 2.0,
+        "tick": np.zeros(0, dtype=np.int64),
+        "time_s": np.zeros(0),
+        "hub_angle_rad": np.zeros(0),
+        "tip_position_m": np.zeros(0),
+        "tip_deflection_m": np.zeros(0),
+        "setpoint_rad": 0.5,
+        "tip_target_m": 0.11,
+    }
+    base.update(kw)
+    return EpisodeResult(**base)  # type: ignore[arg-type]
+
+
+def test_a_clean_result_has_no_fault() -> None:
+    assert episode_faults(_result()) == []
+
+
+@pytest.mark.parametrize(
+    ("kw", "named"),
+    [
+        ({"faults": ["watchdog: no motor_voltage for more than 0.01 s"]}, "amplifier: watchdog"),
+        ({"stats": {"mode": "realtime", "limit_hits": 1, "limit_ticks": 40}}, "limit switch hit"),
+        ({"late_ticks": 2984, "ticks": 3000}, "2984 of 3000 ticks late"),
+        ({"stats": {"mode": "realtime", "other_graph_drives": 12}}, "another graph's amplifier"),
+        ({"longest_saturation_s": 0.8, "saturated_ticks": 800}, "saturated for 0.800 s"),
+        ({"success": False, "stats": {"reason": "no motor_drive for tick 7"}}, "tick 7"),
+    ],
+)
+def test_each_fault_is_named(kw: dict[str, object], named: str) -> None:
+    faults = episode_faults(_result(**kw))
+    assert len(faults) == 1 and named in faults[0], faults
+
+
+def test_late_ticks_count_in_realtime_only_and_bounds_are_settable() -> None:
+    lockstep = _result(late_ticks=2000, stats={"mode": "lockstep"})
+    assert episode_faults(lockstep) == []
+    late = _result(late_ticks=600)
+    assert episode_faults(late, FaultBounds(max_late_fraction=0.5)) == []
+    assert episode_faults(late, FaultBounds(max_late_fraction=0.25))
+
+
+def test_saturation_runs_are_counted_by_tick() -> None:
+    drives = [(t, 100 <= t < 350) for t in range(1000)] + [(120, True), (1000, True)]
+    assert _saturation(drives) == (251, 250)  # 100..349 plus 1000; a repeated tick counts once
+    assert _saturation([]) == (0, 0)
+
+
+# ---------------------------------------------------------------------------- real processes
+
+
+def _up(*args: str, cwd: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "flexlink_bringup.cli", "up", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _child(proc: subprocess.Popen[str], name: str, timeout: float = 60.0) -> psutil.Process:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for kid in psutil.Process(proc.pid).children(recursive=True):
+            try:
+                if Path(kid.cmdline()[1]).name == name:
+                    return kid
+            except (psutil.Error, IndexError):
+                continue
+        time.sleep(0.1)
+    raise AssertionError(f"no {name} process")
+
+
+@pytest.mark.graph
+def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
+    """Reproduction 2: the watchdog cut the drive mid-episode, yet `episode: ok` and exit 0."""
+    proc = _up(
+        "--mode", "realtime", "--duration", "4", "--gains", str(GA_GAINS), "--no-record",
+        "--discovery-wait", "0.5", "--max-late-fraction", "1", "--max-saturation", "10",
+        cwd=tmp_path,
+    )  # fmt: skip
+    controller = _child(proc, "controller")
+    lines: list[str] = []
+
+    def read() -> None:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            lines.append(line)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 120
+    while not any("graph up; gains" in ln for ln in lines):
+        assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
+        time.sleep(0.05)
+    time.sleep(1.5)  # in the middle of the 4 s episode
+    controller.send_signal(signal.SIGSTOP)
+    time.sleep(0.2)  # 20 watchdog periods without a command
+    controller.send_signal(signal.SIGCONT)
+    out, _ = proc.communicate(timeout=120)
+    reader.join(timeout=5)
+    err = "".join(lines)
+    assert proc.returncode == 1, out + err
+    assert "episode: FAILED (" in out and "watchdog" in out.split("episode: FAILED (")[1], out
+    assert "episode: ok" not in out
+    assert "Traceback" not in err
+
+
+@pytest.mark.graph
+def test_a_normal_realtime_episode_logs_no_error(tmp_path: Path) -> None:
+    """Reproduction 3: every normal realtime episode ended with a watchdog [ERROR] line.
+
+    The end of the episode (its last tick, 999, answered) must log no error. On a machine so
+    loaded that the graph itself falls behind, the watchdog may trip mid-episode (a real
+    fault): then that is the only error, and the episode says FAILED.
+    """
+    proc = _up(
+        "--mode", "realtime", "--duration", "1", "--gains", str(GA_GAINS), "--no-record",
+        "--discovery-wait", "0.5", "--max-late-fraction", "1", "--max-saturation", "10",
+        cwd=tmp_path,
+    )  # fmt: skip
+    out, err = proc.communicate(timeout=180)
+    errors = [ln for ln in err.splitlines() if "[ERROR]" in ln]
+    assert not any("after tick 999" in ln for ln in errors), err  # the end is no fault
+    if errors:  # a trip mid-episode under heavy load: named, and the episode failed
+        assert all("watchdog" in ln for ln in errors), err
+        assert proc.returncode == 1 and "episode: FAILED (amplifier: watchdog" in out, out + err
+    else:
+        assert proc.returncode == 0, out + err
+        assert "episode: ok" in out
+
+
+@pytest.mark.graph
+def test_a_limit_switch_hit_fails_the_episode(tmp_path: Path) -> None:
+    """A step that drives the hub into the high limit switch (1.57 rad, link1) is a fault."""
+    gains = tmp_path / "stiff.yaml"
+    gains.write_text("/flexlink/controller:\n  ros__parameters: {kp: 100.0, kd: 0.0, kf: 0.0}\n")
+    proc = _up(
+        "--mode", "lockstep", "--duration", "1.5", "--initial", "1.2", "--setpoint", "1.55",
+        "--gains", str(gains), "--no-record", "--discovery-wait", "0.5",
+        "--max-saturation", "10", cwd=tmp_path,
+    )  # fmt: skip
+    out, err = proc.communicate(timeout=180)
+    assert proc.returncode == 1, out + err
+    assert "episode: FAILED (" in out and "limit switch hit" in out, out

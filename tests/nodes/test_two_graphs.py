@@ -1,0 +1,91 @@
+"""Issue 21, reproduction 1: one graph per ROS domain, and no cross-talk between two graphs.
+
+Real processes, two graphs on the test's one ROS domain:
+
+- with a graph running, ``flexlink up`` refuses to start a second one (exit 2, naming the
+  nodes it saw) and starts no node; how long discovery took to see the running graph is
+  printed (the default ``--discovery-wait`` is set from such measurements);
+- a second amplifier and controller of another ``graph_id`` answering the first graph's
+  readings (two graphs that started at the same moment, so neither refused) never drive its
+  plant: the plant counts their drives, ignores them (the episode equals one without them) and
+  the episode is a fault.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from flexlink_bringup.episode import episode_faults, running_graph_nodes
+from flexlink_bringup.graph import ros_args
+from flexlink_bringup.launcher import Launcher, ProcessSpec
+from graph_harness import EXECUTABLES, node_log, start_graph
+
+pytestmark = pytest.mark.graph
+
+GRAPH = {"graph_id": 11}
+
+
+def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_plant(
+    tmp_path: Path,
+) -> None:
+    graph = start_graph(tmp_path, params={"plant": GRAPH, "amplifier": GRAPH, "controller": GRAPH})
+    intruders = None
+    try:
+        t0 = time.monotonic()
+        seen = running_graph_nodes(wait_s=20.0)
+        took = time.monotonic() - t0
+        print(f"discovery saw the running graph after {took:.2f} s: {seen}")
+        assert "/flexlink/plant" in seen
+
+        proc = subprocess.run(
+            [sys.executable, "-m", "flexlink_bringup.cli", "up", "--mode", "lockstep",
+             "--duration", "1", "--no-record"],
+            cwd=tmp_path, capture_output=True, text=True, timeout=120, check=False,
+        )  # fmt: skip
+        assert proc.returncode == 2, proc.stdout + proc.stderr
+        assert "another flexlink graph runs on ROS_DOMAIN_ID" in proc.stderr
+        assert "/flexlink/plant" in proc.stderr
+        assert "started" not in proc.stderr and "episode:" not in proc.stdout
+
+        clean = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
+        assert clean.success and episode_faults(clean) == []
+
+        # the other graph's amplifier and controller, on the same topics
+        args = ros_args(graph.files)
+        specs = [
+            ProcessSpec(f"{name}_b", *EXECUTABLES[name],
+                        (*args, "-r", f"__node:={name}_b", "-p", "graph_id:=22"))
+            for name in ("amplifier", "controller")
+        ]  # fmt: skip
+        out = (tmp_path / "intruders.log").open("ab")
+        intruders = Launcher(specs, stdout=out, stderr=out)
+        intruders.start()
+        topic = graph.client.topic["motor_drive"]
+        graph.spin_until(
+            lambda: graph.client.count_publishers(topic) >= 2, 60.0, "the second amplifier"
+        )
+        graph.spin_until(
+            lambda: graph.client.count_publishers(graph.client.topic["motor_voltage"]) >= 2,
+            60.0,
+            "the second controller",
+        )
+        mixed = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
+        assert not intruders.exited(), (tmp_path / "intruders.log").read_text()
+    finally:
+        if intruders is not None:
+            intruders.stop()
+        graph.close()
+    assert mixed.stats["other_graph_drives"] > 0, mixed.stats
+    faults = episode_faults(mixed)
+    assert any("another graph's amplifier" in f for f in faults), faults
+    # ignored: the same processes computed the same episode from the same data
+    assert mixed.ticks == clean.ticks == 500
+    np.testing.assert_array_equal(mixed.tick, clean.tick)
+    np.testing.assert_array_equal(
+        mixed.hub_angle_rad, clean.hub_angle_rad, err_msg=node_log(tmp_path)
+    )
