@@ -37,6 +37,8 @@
     diagnostics_period_s: 1.0
 /flexlink/controller:
   ros__parameters:
+    law: tip_feedback          # tip_feedback (eq. 4.1) | state_feedback (Quanser 2DSFL); a gains file sets it
+    preset: link1              # the state feedback's link length L (alpha = y(L)/L); flexlink up --preset sets it
     theta_d: 0.0
     derivative_cutoff_hz: 50.0 # ASSUMED: the thesis gives no cut-off for its derivative filters
     output_limit_v: 10.0       # Q8 DAC range +-10 V

@@ -3,7 +3,7 @@
 <package format="3">
   <name>flexlink_control</name>
   <version>0.1.0</version>
-  <description>The tip feedback controller of thesis eq. 4.1 and the controller node.</description>
+  <description>The tip feedback controller of thesis eq. 4.1, the state feedback (Quanser 2DSFL) and its LQR design, the linear loop analysis and the controller node.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -12,6 +12,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>flexlink_msgs</exec_depend>
   <exec_depend>flexlink_sim</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-control-pip</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -215,7 +215,8 @@ def _key_matches(key: str, fqn: str) -> bool:
 def write_overrides(opts: GraphOptions, path: Path) -> Path:
     """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
 
-    Sets the plant's ``mode`` (and ``preset``/``model`` when given) and ``use_sim_time`` of the
+    Sets the plant's ``mode`` (and ``preset``/``model`` when given; the preset also for the
+    controller, whose state feedback needs the link length) and ``use_sim_time`` of the
     controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``).
     """
     sim_time = opts.mode == "lockstep"
@@ -224,9 +225,12 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         plant["preset"] = opts.preset
     if opts.model is not None:
         plant["model"] = opts.model
+    controller: dict[str, Any] = {"use_sim_time": sim_time, "strict_tick_order": sim_time}
+    if opts.preset is not None:
+        controller["preset"] = opts.preset  # the state feedback's link length
     body: dict[str, dict[str, Any]] = {
         "plant" if opts.plant == "sim" else "driver": plant,
-        "controller": {"use_sim_time": sim_time, "strict_tick_order": sim_time},
+        "controller": controller,
         "amplifier": {"use_sim_time": sim_time},
     }
     for node, values in opts.params.items():

@@ -1,9 +1,17 @@
-"""The controller node (``ros2 run flexlink_control controller``): thesis eq. 4.1 at 1 kHz.
+"""The controller node (``ros2 run flexlink_control controller``): eq. 4.1 or state feedback, 1 kHz.
 
-``u = -Kp (theta - theta_d) - Kd theta_dot - Kf y_dot(L, t)`` computed by
-:class:`flexlink_control.tip_feedback.TipFeedbackController` (batch of 1) from what a real arm
-measures: the encoder angle and the strain-gauge tip deflection of the same tick. The rates come
-from the library's derivative filters (cut-off ``derivative_cutoff_hz``).
+Parameter ``law`` selects the control law (read only), both computed by the library (batch of
+1, :func:`flexlink_control.law.make_controller`) from what a real arm measures: the encoder
+angle and the strain-gauge tip deflection of the same tick.
+
+- ``tip_feedback`` (default, thesis eq. 4.1): ``u = -Kp (theta - theta_d) - Kd theta_dot -
+  Kf y_dot(L, t)`` (:class:`flexlink_control.tip_feedback.TipFeedbackController`), gains ``kp``,
+  ``kd``, ``kf``, rates from derivative filters (cut-off ``derivative_cutoff_hz``).
+- ``state_feedback`` (Quanser 2DSFL): ``u = K (r - x)`` on ``x = (theta, alpha, theta_dot,
+  alpha_dot)``, ``alpha = y(L) / L`` with L from ``preset``
+  (:class:`flexlink_control.state_feedback.StateFeedbackController`), gains ``k_theta``,
+  ``k_alpha`` [V/rad], ``k_theta_dot``, ``k_alpha_dot`` [V s/rad], filters
+  ``alpha_filter_hz``/``alpha_filter_zeta`` and ``rate_filter_hz``/``rate_filter_zeta``.
 
 - Tick j is answered (``motor_voltage`` tick j) once both readings of tick j (same tick, same
   stamp) have arrived; readings of two ticks may be in flight at once (lockstep pipeline).
@@ -13,9 +21,9 @@ from the library's derivative filters (cut-off ``derivative_cutoff_hz``).
   (stamps never run backwards: sim time carries on across episodes): the filters are reset
   to rest at that tick's encoder angle and zero deflection (the episode starts at rest,
   undeflected; no derivative kick), exactly as :func:`flexlink_control.episode.simulate_episode`.
-- ``kp``, ``kd``, ``kf``, ``theta_d`` are dynamic parameters with ranges: a change takes effect at
-  the next tick; a value out of range is refused with the reason. A ``setpoint`` message sets
-  ``theta_d`` through the same validation.
+- The gains of either law and ``theta_d`` are dynamic parameters with ranges: a change takes
+  effect at the next tick; a value out of range is refused with the reason. A ``setpoint``
+  message sets ``theta_d`` through the same validation.
 - Non-finite readings never produce a command: the node publishes 0 V for that tick, counts it
   (``/diagnostics``) and resets the filters at the next good tick.
 """
@@ -39,17 +47,38 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
+from flexlink_sim.params import load_preset
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
+from flexlink_control.law import LAWS, make_controller
+from flexlink_control.state_feedback import (
+    QUANSER_ALPHA_FILTER,
+    QUANSER_RATE_FILTER,
+    QUANSER_STAGE2_K,
+    StateFeedbackGains,
+)
+from flexlink_control.tip_feedback import TipFeedbackGains
 from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
 
 __all__ = ["CONTROLLER_PARAMS", "ControllerNode", "main"]
 
 #: Parameter schema of the controller node (ranges as in docs/plant-interface.md).
 CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec(
+        "law",
+        "tip_feedback",
+        "control law: tip_feedback (thesis eq. 4.1) or state_feedback (Quanser 2DSFL)",
+        choices=LAWS,
+        read_only=True,
+    ),
+    ParamSpec(
+        "preset",
+        "link1",
+        "physical preset the state feedback takes the link length L from (alpha = y(L) / L)",
+        read_only=True,
+    ),
     ParamSpec(
         "kp",
         17.9569,
@@ -62,6 +91,67 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         "kf", 1.2505, "eq. 4.1 gain on the tip-deflection rate [V s/m]", low=-1000.0, high=1000.0
     ),
     ParamSpec("theta_d", 0.0, "eq. 4.1 hub angle setpoint theta_des [rad]", low=-1.57, high=1.57),
+    # state feedback; defaults: Quanser's stage-2 K [A/rad, A s/rad] over Table 3.4's 0.5 A/V
+    ParamSpec(
+        "k_theta",
+        QUANSER_STAGE2_K[0] / 0.5,
+        "state feedback gain on the hub angle error [V/rad]",
+        low=0.0,
+        high=1000.0,
+    ),
+    ParamSpec(
+        "k_alpha",
+        QUANSER_STAGE2_K[1] / 0.5,
+        "state feedback gain on the filtered deflection angle alpha = y(L)/L [V/rad]",
+        low=-1000.0,
+        high=1000.0,
+    ),
+    ParamSpec(
+        "k_theta_dot",
+        QUANSER_STAGE2_K[2] / 0.5,
+        "state feedback gain on the filtered hub rate [V s/rad]",
+        low=-100.0,
+        high=100.0,
+    ),
+    ParamSpec(
+        "k_alpha_dot",
+        QUANSER_STAGE2_K[3] / 0.5,
+        "state feedback gain on the rate of the filtered deflection angle [V s/rad]",
+        low=-100.0,
+        high=100.0,
+    ),
+    ParamSpec(
+        "alpha_filter_hz",
+        QUANSER_ALPHA_FILTER[0],
+        "state feedback: cut-off of the second-order low-pass on alpha [Hz] (Quanser: 2)",
+        low=0.01,
+        high=450.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "alpha_filter_zeta",
+        QUANSER_ALPHA_FILTER[1],
+        "state feedback: damping ratio of the low-pass on alpha (Quanser: 0.9)",
+        low=0.05,
+        high=10.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "rate_filter_hz",
+        QUANSER_RATE_FILTER[0],
+        "state feedback: cut-off of the second-order hub-rate derivative filter [Hz] (Quanser: 40)",
+        low=0.1,
+        high=450.0,
+        read_only=True,
+    ),
+    ParamSpec(
+        "rate_filter_zeta",
+        QUANSER_RATE_FILTER[1],
+        "state feedback: damping ratio of the hub-rate derivative filter (Quanser: 0.9)",
+        low=0.05,
+        high=10.0,
+        read_only=True,
+    ),
     ParamSpec(
         "derivative_cutoff_hz",
         50.0,
@@ -104,6 +194,7 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 _GAINS = ("kp", "kd", "kf")
+_SF_GAINS = ("k_theta", "k_alpha", "k_theta_dot", "k_alpha_dot")
 _CACHE = 8  # answers (and half-complete readings) kept, by (tick, stamp)
 
 
@@ -116,11 +207,12 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         v = self.values
-        self.controller = TipFeedbackController(
-            TipFeedbackGains(float(v["kp"]), float(v["kd"]), float(v["kf"])),
+        self.law = str(v["law"])
+        self.gain_names = _GAINS if self.law == "tip_feedback" else _SF_GAINS
+        self.controller = make_controller(
+            v,
             dt_s=1.0 / float(v["sample_rate_hz"]),
-            derivative_cutoff_hz=float(v["derivative_cutoff_hz"]),
-            output_limit_v=float(v["output_limit_v"]),
+            length_m=load_preset(str(v["preset"])).link.length_m,
             batch=1,
         )
         self.theta_d = float(v["theta_d"])
@@ -155,9 +247,8 @@ class ControllerNode(Node):
             self._publish_diagnostics,
             clock=Clock(clock_type=ClockType.STEADY_TIME),
         )
-        self.get_logger().info(
-            f"controller ready: kp={v['kp']} kd={v['kd']} kf={v['kf']} theta_d={self.theta_d}"
-        )
+        gains = " ".join(f"{k}={v[k]}" for k in self.gain_names)
+        self.get_logger().info(f"controller ready: law={self.law} {gains} theta_d={self.theta_d}")
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, params: Sequence[Parameter]) -> Any:
@@ -171,15 +262,17 @@ class ControllerNode(Node):
     def _after_set_parameters(self, params: Sequence[Parameter]) -> None:
         changed = False
         for p in params:
-            if p.name in _GAINS:
+            if p.name in _GAINS or p.name in _SF_GAINS:
                 self.values[p.name] = float(p.value)
-                changed = True
+                changed = p.name in self.gain_names or changed
             elif p.name == "theta_d":
                 self.theta_d = float(p.value)
         if changed:
-            v = self.values
-            self.controller.set_gains(
-                TipFeedbackGains(float(v["kp"]), float(v["kd"]), float(v["kf"]))
+            gains = tuple(float(self.values[k]) for k in self.gain_names)
+            self.controller.set_gains(  # type: ignore[attr-defined]
+                TipFeedbackGains(*gains)
+                if self.law == "tip_feedback"
+                else StateFeedbackGains(*gains)
             )
 
     def _on_setpoint(self, msg: Setpoint) -> None:
@@ -277,7 +370,8 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = dict(self.counters)
-        values.update({k: self.values[k] for k in _GAINS})
+        values["law"] = self.law
+        values.update({k: self.values[k] for k in self.gain_names})
         values["theta_d"] = self.theta_d
         values["last_tick"] = self.answered_tick
         if self.last_refusal:

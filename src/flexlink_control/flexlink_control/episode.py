@@ -1,4 +1,7 @@
-"""Offline closed-loop simulator: plant, tip feedback controller and amplifier in the graph's order.
+"""Offline closed-loop simulator: plant, controller and amplifier in the graph's order.
+
+The controller is either law of the controller node (:class:`flexlink_control.law.Controller`:
+tip feedback eq. 4.1 or state feedback).
 
 Tick ``j`` (time ``t_j = j dt``), identical to the node graph (docs/DESIGN.md "One tick"):
 
@@ -24,7 +27,8 @@ from flexlink_sim.plant import Plant
 from flexlink_sim.sensors import encoder_counts
 from numpy.typing import NDArray
 
-from flexlink_control.tip_feedback import ControlError, TipFeedbackController
+from flexlink_control.law import Controller
+from flexlink_control.tip_feedback import ControlError
 
 __all__ = ["RECORD_FIELDS", "SCORING_FIELDS", "EpisodeRecord", "simulate_episode"]
 
@@ -109,7 +113,7 @@ class EpisodeRecord:
 
 def simulate_episode(
     plant: Plant,
-    controller: TipFeedbackController,
+    controller: Controller,
     amplifier: Amplifier,
     setpoint_rad: float | FloatArray,
     duration_s: float,
@@ -129,8 +133,8 @@ def simulate_episode(
     ----------
     plant : Plant
         With ``config.drive`` matching ``amplifier.mode`` ("current" or "voltage").
-    controller : TipFeedbackController
-        Eq. 4.1 controller, same batch size.
+    controller : Controller
+        Tip feedback (eq. 4.1) or state feedback, same batch size.
     amplifier : Amplifier
         Same batch size as the plant and controller.
     setpoint_rad : float or ndarray, shape (B,)
@@ -150,7 +154,7 @@ def simulate_episode(
     Notes
     -----
     The loop calls the unchecked cores of :meth:`Plant.sense`, :meth:`Plant.step`,
-    :meth:`TipFeedbackController.step_readings` and :meth:`Amplifier.drive_of` (the same
+    :meth:`Controller.step_readings` and :meth:`Amplifier.drive_of` (the same
     arithmetic as the public methods) once the inputs are validated here, and computes the
     limit-switch flags for the whole episode after the loop from the recorded hub angle.
 

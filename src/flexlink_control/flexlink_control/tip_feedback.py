@@ -27,6 +27,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from flexlink_control.law import LinearController
+
 __all__ = ["ControlError", "TipFeedbackController", "TipFeedbackGains"]
 
 FloatArray = NDArray[np.float64]
@@ -248,6 +250,47 @@ class TipFeedbackController:
         # clip to +-lim (maximum/minimum: the values of np.clip, NaN kept, less overhead)
         np.maximum(u, -self.output_limit_v, out=u)
         return np.minimum(u, self.output_limit_v, out=u)
+
+    def state(self, index: int = 0) -> FloatArray:
+        """Return the filter state of arm ``index`` (the layout of :meth:`linear_model`).
+
+        ``[theta_{k-1}, y_{k-1}, r_theta, r_y]`` [rad, m, rad/s, m/s].
+        """
+        return np.array(
+            [
+                self._prev_theta[index],
+                self._prev_y[index],
+                self.hub_rate_rad_s[index],
+                self.tip_rate_m_s[index],
+            ]
+        )
+
+    def set_state(self, state: FloatArray, index: int = 0) -> None:
+        """Overwrite the filter state of arm ``index`` (layout of :meth:`state`)."""
+        v = np.asarray(state, dtype=float)
+        if v.shape != (4,):
+            raise ControlError(f"state must have shape (4,), got {v.shape}")
+        _finite("state", v)
+        self._prev_theta[index], self._prev_y[index] = v[0], v[1]
+        self.hub_rate_rad_s[index], self.tip_rate_m_s[index] = v[2], v[3]
+
+    def linear_model(self, index: int = 0) -> LinearController:
+        """Exact one-tick map of arm ``index`` without the clip (:class:`LinearController`).
+
+        ``r' = -a1 r + b0 (v - v_prev)`` for both filters and eq. 4.1 on the new rates:
+        ``u = -kp theta + kp theta_d - kd r_theta' - kf r_y'``.
+        """
+        b0, a1 = self._b0, self._a1
+        kp, kd, kf = float(self._kp[index]), float(self._kd[index]), float(self._kf[index])
+        A = np.array(
+            [[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [-b0, 0.0, -a1, 0.0], [0.0, -b0, 0.0, -a1]]
+        )
+        B = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [b0, 0.0, 0.0], [0.0, b0, 0.0]])
+        C = np.array([kd * b0, kf * b0, kd * a1, kf * a1])
+        D = np.array([-kp - kd * b0, -kf * b0, kp])
+        return LinearController(
+            A, B, C, D, ("theta_prev", "y_prev", "hub_rate_filter", "tip_rate_filter")
+        )
 
     def step_one(self, hub_angle_rad: float, tip_deflection_m: float, setpoint_rad: float) -> float:
         """:meth:`step` for one arm (B = 1) on Python floats: the controller node's hot path.

@@ -105,6 +105,12 @@ class Amplifier:
         self.bad_command_count = np.zeros(self.batch, dtype=np.int64)
         self.thermal_a2 = np.zeros(self.batch)
 
+    @property
+    def gain(self) -> float:
+        """Drive per command volt inside the limits: [A/V] (current mode) or [V/V] (voltage)."""
+        p = self.params
+        return p.current_gain_a_v if self.mode == "current" else p.voltage_gain_v_v
+
     def reset(self) -> None:
         """Zero the thermal state and the bad-command counters."""
         self.bad_command_count[:] = 0

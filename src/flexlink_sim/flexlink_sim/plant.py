@@ -348,6 +348,17 @@ class Plant:
         moving_out = outward * rate > 0.0
         x[rows] -= np.outer(np.where(moving_out, rate, 0.0), self._vel_proj)
 
+    @property
+    def reading_rows(self) -> FloatArray:
+        """Linear part of :meth:`sense`: readings ``= x @ reading_rows``, shape (n_states, 2).
+
+        Columns: the encoder angle [rad] and the calibrated strain-gauge tip deflection of
+        eq. 3.41 [m] as :meth:`sense` computes them before quantization, ADC clipping and noise
+        (the linearized sensors of :mod:`flexlink_control.analysis`).
+        """
+        vps, k_defl = self._sense_consts[4], self._sense_consts[5]
+        return np.column_stack([self._sense_cols[:, 0], (self._sense_cols[:, 1] / vps) * k_defl])
+
     # -----------------------------------------------------------------------------------------
     def sense(self, x: FloatArray) -> SensorReadings:
         """Sample the sensors at state ``x``; draws the noise of this tick when seeded.

@@ -13,4 +13,6 @@ COMMANDS: list[str] = [
     "bag",
     "replay",
     "report",
+    "analyze",
+    "design",
 ]

@@ -66,7 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="FILE",
-        help="ROS parameter file with kp, kd, kf (e.g. config/gains/thesis_ga.yaml)",
+        help="ROS parameter file of the controller: kp, kd, kf, or law: state_feedback and "
+        "k_theta, k_alpha, k_theta_dot, k_alpha_dot (e.g. config/gains/thesis_ga.yaml)",
     )
     parser.add_argument("--preset", default=None, help="physical preset (link1, link2 or a path)")
     parser.add_argument("--model", choices=("amm", "fem"), default=None, help="beam model")
@@ -259,8 +260,13 @@ def _episode(
                 if time.monotonic() > deadline:
                     raise
         gains = params_for(files, "controller")
+        names: tuple[str, ...] = ("kp", "kd", "kf")
+        if gains.get("law") == "state_feedback":
+            names = ("k_theta", "k_alpha", "k_theta_dot", "k_alpha_dot")
         _log(
-            f"graph up; gains kp={gains.get('kp')} kd={gains.get('kd')} kf={gains.get('kf')}; "
+            f"graph up; {gains.get('law', 'tip_feedback')} gains "
+            + " ".join(f"{k}={gains.get(k)}" for k in names)
+            + "; "
             f"{args.mode} step {args.initial} -> {args.setpoint} rad for {args.duration} s"
         )
 
