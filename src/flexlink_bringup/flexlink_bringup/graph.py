@@ -252,7 +252,8 @@ _key_matches = key_matches  # the earlier private name (tests/nodes/test_config.
 def write_overrides(opts: GraphOptions, path: Path) -> Path:
     """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
 
-    Sets the plant's ``mode`` (and ``preset``/``model`` when given), ``use_sim_time`` of the
+    Sets the plant's ``mode`` (and ``preset``/``model`` when given; the preset also for the
+    controller, whose state feedback needs the link length), ``use_sim_time`` of the
     controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``) and,
     when ``opts.graph_id`` is not 0, every graph node's ``graph_id``.
     """
@@ -262,9 +263,12 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         plant["preset"] = opts.preset
     if opts.model is not None:
         plant["model"] = opts.model
+    controller: dict[str, Any] = {"use_sim_time": sim_time, "strict_tick_order": sim_time}
+    if opts.preset is not None:
+        controller["preset"] = opts.preset  # the state feedback's link length
     body: dict[str, dict[str, Any]] = {
         "plant" if opts.plant == "sim" else "driver": plant,
-        "controller": {"use_sim_time": sim_time, "strict_tick_order": sim_time},
+        "controller": controller,
         "amplifier": {"use_sim_time": sim_time},
     }
     if opts.graph_id:
