@@ -42,9 +42,12 @@ damping:
   rayleigh_beta_s: 5.9689e-4         # ASSUMED: beta = 2 zeta / omega_1, zeta = 0.02, omega_1 = 2 pi 10.666 Hz (first flexible mode, AMM hub model, payload)
 
 encoder:
-  lines_per_rev: 1024                # section 3.3.2
-  counts_per_rev: 4096               # section 3.3.2 (quadrature x4); at the hub/load side (0.0015 rad resolution)
-  quantization: floor                # counts = floor(theta / (2 pi / 4096)): a counter with edges at multiples of one count
+  # Section 3.3.2: "The optical encoder is mounted on the shaft of the motor" and "Both optical encoder and
+  # harmonic drives are mounted on the motor shaft"; Quanser's sensor configuration: 2 pi / (4 x 1024) rad
+  # per count before the gear. So counts per HUB revolution = lines x 4 x N_r (checked when loading).
+  lines_per_rev: 1024                # section 3.3.2 (1024 lines x 4 quadrature edges = 4096 counts per motor rev)
+  counts_per_rev: 409600             # per hub (load-side) revolution: 4096 x N_r = 4096 x 100 (1.534e-05 rad per count)
+  quantization: floor                # counts = floor(theta / (2 pi / counts_per_rev)): a counter with edges at multiples of one count
 
 strain_gauge:
   position_m: 0.0                    # ASSUMED: gauge at the link base (x_g ~ 0); L_b = L - x_g in eq. 3.41

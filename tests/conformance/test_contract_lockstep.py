@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from flexlink_sim.params import load_preset
 from plant_harness import PlantProcess, Probe, stamp_ns
 
 from flexlink_msgs.srv import ResetEpisode
@@ -18,7 +19,9 @@ from flexlink_msgs.srv import ResetEpisode
 pytestmark = pytest.mark.graph
 
 MODE = "lockstep"
-COUNT_RAD = 2 * math.pi / 4096
+#: The plant node's default preset (link1): motor-shaft encoder, 4096 x N_r counts per hub rev.
+COUNTS_PER_REV = load_preset("link1").encoder.counts_per_rev
+COUNT_RAD = 2 * math.pi / COUNTS_PER_REV
 
 
 def _angles(rec) -> tuple[np.ndarray, np.ndarray]:
@@ -43,7 +46,7 @@ def test_one_reading_per_tick_with_sim_time_stamps(plant: tuple[PlantProcess, Pr
     for t in range(300):
         if t in sg:
             assert stamp_ns(sg[t]) == stamps[t]
-        assert enc[t].header.frame_id == "hub" and enc[t].counts_per_rev == 4096
+        assert enc[t].header.frame_id == "hub" and enc[t].counts_per_rev == COUNTS_PER_REV
         assert math.isclose(enc[t].angle_rad, enc[t].counts * COUNT_RAD)
     some = next(iter(js.values()))
     assert list(some.name) == ["hub"] and len(some.position) == 1 and len(some.velocity) == 1

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 from flexlink_sim.node_support import fifo_permitted
+from flexlink_sim.params import load_preset
 from plant_harness import PlantProcess, Probe, stamp_ns
 
 pytestmark = pytest.mark.graph
@@ -19,6 +20,10 @@ pytestmark = pytest.mark.graph
 MODE = "realtime"
 
 DT_S = 1e-3
+
+
+#: The plant node's default preset (link1): motor-shaft encoder, 4096 x N_r counts per hub rev.
+COUNTS_PER_REV = load_preset("link1").encoder.counts_per_rev
 
 
 def _angles(rec) -> tuple[np.ndarray, np.ndarray]:
@@ -56,12 +61,12 @@ def test_rates_stamps_units_and_frames(plant: tuple[PlantProcess, Probe]) -> Non
         assert sg.header.frame_id == "hub"
     for m in enc:
         assert m.header.frame_id == "hub"
-        assert m.counts_per_rev == 4096
+        assert m.counts_per_rev == COUNTS_PER_REV
         assert math.isclose(m.angle_rad, m.counts * 2 * math.pi / m.counts_per_rev)
     js = rec.joint[-1]
     assert list(js.name) == ["hub"] and len(js.position) == 1 and len(js.velocity) == 1
     # at rest with zero drive: the hub stays within a count of where it was reset
-    assert max(abs(m.angle_rad) for m in enc) <= 2 * 2 * math.pi / 4096
+    assert max(abs(m.angle_rad) for m in enc) <= 2 * 2 * math.pi / COUNTS_PER_REV
     assert max(abs(m.tip_deflection_m) for m in rec.strain) < 1e-3
 
 

@@ -18,7 +18,9 @@ def test_presets_load_with_thesis_values(name: str) -> None:
     assert Path(p.source) == ROOT / "config" / f"{name}.yaml"
     assert p.link.length_m == 0.22
     assert p.link.youngs_modulus_pa == 2.0684e11
-    assert p.encoder.counts_per_rev == 4 * p.encoder.lines_per_rev == 4096
+    # encoder on the motor shaft (3.3.2): 4096 counts per motor rev, x N_r per hub rev
+    assert p.encoder.lines_per_rev == 1024 and p.encoder.counts_per_motor_rev == 4096
+    assert p.encoder.counts_per_rev == 4096 * p.motor.gear_ratio
     assert p.amplifier.current_gain_a_v == 0.5
     assert (p.amplifier.max_continuous_current_a, p.amplifier.peak_current_a) == (3.0, 5.0)
     assert p.amplifier.max_voltage_v == 28.0
@@ -30,6 +32,27 @@ def test_presets_load_with_thesis_values(name: str) -> None:
     L = p.link.length_m
     j_ee = p.link.rho_A * L**3 / 3 + p.payload.tip_mass_kg * L**2 + p.payload.tip_inertia_kg_m2
     assert j_ee == pytest.approx(p.payload.compound_inertia_kg_m2, rel=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("name", "counts", "resolution_rad"),
+    [("link1", 409_600, 1.5340e-5), ("link2", 204_800, 3.0680e-5)],
+)
+def test_encoder_resolution_per_preset(name: str, counts: int, resolution_rad: float) -> None:
+    """The encoder is on the motor shaft: 4096 x N_r counts per hub revolution."""
+    enc = load_preset(name).encoder
+    assert enc.counts_per_rev == counts
+    assert enc.resolution_rad == pytest.approx(resolution_rad, rel=1e-4)
+    assert enc.resolution_rad == pytest.approx(2 * math.pi / counts, rel=1e-15)
+
+
+def test_encoder_counts_must_follow_from_lines_and_gear(tmp_path: Path) -> None:
+    doc = yaml.safe_load((ROOT / "config" / "link2.yaml").read_text())
+    doc["encoder"]["counts_per_rev"] = 4096  # the old hub-side reading
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(doc))
+    with pytest.raises(PresetError, match=r"encoder.counts_per_rev.*204800.*motor"):
+        load_preset(bad)
 
 
 def test_link_specific_values() -> None:

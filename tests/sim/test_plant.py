@@ -247,15 +247,17 @@ def test_bad_inputs(link2: PlantParams) -> None:
 
 
 def test_encoder_quantization(link2: PlantParams) -> None:
-    res = 2 * np.pi / 4096
+    res = 2 * np.pi / (4096 * 50)  # motor-shaft encoder, N_r = 50
     theta = np.array([0.0, 0.5 * res, res, -0.5 * res, 0.5])
-    np.testing.assert_array_equal(encoder_counts(theta, link2.encoder), [0, 0, 1, -1, 325])
+    # 0.5 rad = 16297.47 counts -> floor 16297
+    np.testing.assert_array_equal(encoder_counts(theta, link2.encoder), [0, 0, 1, -1, 16297])
     plant = Plant(link2, batch=5)
     x = plant.initial_state(theta)
     s = plant.sense(x)
-    np.testing.assert_array_equal(s.encoder_counts, [0, 0, 1, -1, 325])
+    np.testing.assert_array_equal(s.encoder_counts, [0, 0, 1, -1, 16297])
     np.testing.assert_allclose(s.encoder_angle_rad, s.encoder_counts * res)
-    assert res == pytest.approx(0.0015, abs=5e-5)  # the thesis' resolution
+    # the thesis' 0.0015 rad is one count of the motor shaft; at the hub it is N_r times finer
+    assert res * 50 == pytest.approx(0.0015, abs=5e-5)
 
 
 def test_strain_gauge_calibration_is_exact_for_static_tip_load() -> None:

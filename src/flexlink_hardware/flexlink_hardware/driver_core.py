@@ -50,7 +50,8 @@ class DriverSettings:
     dt_s : float
         Control period [s] (1 ms).
     counts_per_rev : int
-        Encoder counts per hub revolution (4096, thesis 3.3.2).
+        Encoder counts per hub revolution: the encoder is on the motor shaft (thesis 3.3.2),
+        4096 x N_r (204 800 for N_r = 50).
     amplifier_gain_a_v : float
         Current amplifier gain [A/V] (0.5, Table 3.4): DAC volts = current / gain.
     strain_gauge : StrainGaugeParams

@@ -109,15 +109,36 @@ class DampingParams:
 
 @dataclass(frozen=True)
 class EncoderParams:
-    """Quadrature encoder at the hub (section 3.3.2)."""
+    """Quadrature encoder on the motor shaft, read as the hub angle (section 3.3.2).
+
+    Section 3.3.2: "The optical encoder is mounted on the shaft of the motor" (1024 lines, x4
+    quadrature = 4096 counts per motor revolution). The harmonic drive has no backlash, so the
+    count is ``floor(N_r theta / (2 pi / (4 lines)))`` = ``floor(theta / (2 pi / counts_per_rev))``
+    with ``counts_per_rev = 4 lines N_r`` counts per *hub* revolution (checked when loading).
+
+    Attributes
+    ----------
+    lines_per_rev : int
+        Encoder disc lines per motor revolution (1024).
+    counts_per_rev : int
+        Quadrature counts per revolution of the hub (load side) = 4 x lines x N_r
+        (204 800 for N_r = 50, 409 600 for N_r = 100).
+    quantization : {"floor", "round"}
+        How an angle becomes a count.
+    """
 
     lines_per_rev: int
     counts_per_rev: int
     quantization: str
 
     @property
+    def counts_per_motor_rev(self) -> int:
+        """Quadrature counts per motor revolution, 4 x lines_per_rev [counts]."""
+        return 4 * self.lines_per_rev
+
+    @property
     def resolution_rad(self) -> float:
-        """Angle of one count, 2 pi / counts_per_rev [rad]."""
+        """Hub angle of one count, 2 pi / counts_per_rev [rad]."""
         return 2.0 * math.pi / self.counts_per_rev
 
 
@@ -404,6 +425,16 @@ def _check_consistency(p: PlantParams, path: Path) -> None:
         raise PresetError(
             f"{path}: field 'amplifier.max_continuous_current_a' exceeds 'amplifier.peak_current_a'"
         )
+    # The encoder is on the motor shaft (section 3.3.2): counts per hub rev = 4 x lines x N_r.
+    enc = p.encoder
+    want = 4 * enc.lines_per_rev * p.motor.gear_ratio
+    if abs(enc.counts_per_rev - want) > 1e-9 * want:
+        raise PresetError(
+            f"{path}: field 'encoder.counts_per_rev' = {enc.counts_per_rev} must be 4 x "
+            f"encoder.lines_per_rev x motor.gear_ratio = {want:g} (the encoder is on the motor "
+            "shaft, section 3.3.2)"
+        )
+    # The derived equivalent tip mass must follow from its documented source (docs/model.md).
     # The derived equivalent tip mass must follow from its documented source (docs/model.md).
     pay = p.payload
     if pay.compound_inertia_kg_m2 > 0.0:

@@ -32,12 +32,13 @@ ArrayOrFloat = NDArray[np.float64] | float
 
 
 def encoder_counts(theta_rad: ArrayOrFloat, encoder: EncoderParams) -> NDArray[np.int64]:
-    """Quadrature counts of the hub angle [counts], ``floor`` or ``round`` of theta / resolution.
+    """Return the motor-shaft encoder counts of a hub angle: floor/round of theta / resolution.
 
     Parameters
     ----------
     theta_rad : ndarray
-        Hub angle [rad] (encoder assumed at the hub/load side: 2 pi / 4096 = 0.0015 rad/count).
+        Hub angle [rad]. The encoder is on the motor shaft: one count is
+        2 pi / (4096 N_r) of the hub angle (``encoder.counts_per_rev`` counts per hub revolution).
     encoder : EncoderParams
         Resolution and quantization rule.
 
