@@ -66,8 +66,12 @@ def write_episode_bag(
     t0_ns: int = 1_700_000_000_000_000_000,
     setpoint: bool = True,
     prefix: str = "/flexlink",
+    duration_s: float = 0.0,
 ) -> None:
-    """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`."""
+    """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`.
+
+    ``duration_s``: the episode length the setpoint announces (as the plant's reset does).
+    """
     with BagWriter(path) as bag:
         enc = bag.add_topic(f"{prefix}/encoder", "flexlink_msgs/msg/EncoderReading")
         sg = bag.add_topic(f"{prefix}/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
@@ -79,7 +83,9 @@ def write_episode_bag(
         bag.add_run_metadata({"method": path.name, "preset": {"link": {"length_m": 0.22}}})
         if setpoint:
             target = ep.link_length_m * ep.theta_d_rad
-            msg = Setpoint(hub_angle_rad=ep.theta_d_rad, tip_position_m=target)
+            msg = Setpoint(
+                hub_angle_rad=ep.theta_d_rad, tip_position_m=target, duration_s=duration_s
+            )
             bag.write(sp, t0_ns, serialize_message(msg))
         for j, t, th, y in zip(ep.tick, ep.time_s, ep.hub_angle_rad, ep.tip_deflection_m,
                                strict=True):  # fmt: skip

@@ -145,6 +145,15 @@ def main(args: argparse.Namespace) -> int:
         if args.method == "ga"
         else settings.bfo.n_chemotactic * settings.bfo.n_reproduction * settings.bfo.n_elimination
     )
+    per_iteration = settings.ga.population if args.method == "ga" else settings.bfo.bacteria
+    if args.budget is not None and args.budget < per_iteration:
+        print(
+            f"[flexlink tune] --budget {args.budget} is less than one {args.method} iteration "
+            f"({per_iteration} episodes); the budget is checked between iterations, so "
+            f"{per_iteration} episodes run",
+            file=sys.stderr,
+            flush=True,
+        )
     show = not args.no_progress and sys.stderr.isatty()
     lines = not args.no_progress and not show  # not on a terminal: one line per iteration
     try:
