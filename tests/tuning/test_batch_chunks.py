@@ -67,14 +67,16 @@ def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
     return backend.score(rec)
 
 
-def test_fitness_matches_the_tick_by_tick_definition_for_any_chunking() -> None:
-    backend = BatchBackend(EPISODE)
+@pytest.mark.parametrize("engine", ["kernel", "numpy"])
+def test_fitness_matches_the_tick_by_tick_definition_for_any_chunking(engine: str) -> None:
+    # the kernel sums its dot products in another order than BLAS: 1e-12 relative either way
+    backend = BatchBackend(EPISODE, engine=engine)  # type: ignore[arg-type]
     ref = _reference_fitness(backend, GAINS)
     assert np.all(np.isfinite(ref)) and len(set(ref.tolist())) == len(ref)
     for chunk in (1, 2, 5, 1000):
         got = backend(GAINS, chunk_size=chunk)
         np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0, err_msg=f"chunk {chunk}")
-    small = BatchBackend(EPISODE, chunk_size=3)
+    small = BatchBackend(EPISODE, chunk_size=3, engine=engine)  # type: ignore[arg-type]
     np.testing.assert_allclose(small(GAINS), ref, rtol=1e-12, atol=0.0)
 
 
@@ -92,3 +94,8 @@ def test_a_bad_chunk_size_is_named(bad: object) -> None:
         BatchBackend(EPISODE, chunk_size=bad)  # type: ignore[arg-type]
     with pytest.raises(TuningError, match="chunk_size"):
         BatchBackend(EPISODE)(GAINS, chunk_size=bad)  # type: ignore[arg-type]
+
+
+def test_a_bad_engine_is_named() -> None:
+    with pytest.raises(TuningError, match="engine"):
+        BatchBackend(EPISODE, engine="cuda")  # type: ignore[arg-type]

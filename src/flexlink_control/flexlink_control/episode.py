@@ -30,7 +30,14 @@ from numpy.typing import NDArray
 from flexlink_control.law import Controller
 from flexlink_control.tip_feedback import ControlError
 
-__all__ = ["RECORD_FIELDS", "SCORING_FIELDS", "EpisodeRecord", "simulate_episode"]
+__all__ = [
+    "RECORD_FIELDS",
+    "SCORING_FIELDS",
+    "EpisodeRecord",
+    "prepare_episode",
+    "resolve_fields",
+    "simulate_episode",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -120,6 +127,7 @@ def simulate_episode(
     *,
     initial_hub_angle_rad: float | FloatArray = 0.0,
     zero_delay: bool = False,
+    command_delay_ticks: int = 0,
     fields: Iterable[str] | None = None,
 ) -> EpisodeRecord:
     """Run one regulation episode of the closed loop (eq. 4.1 on the plant of chapter 3).
@@ -145,6 +153,9 @@ def simulate_episode(
         Hub angle at t = 0 [rad].
     zero_delay : bool
         Apply d_j during [t_j, t_j+1) instead of d_{j-1}.
+    command_delay_ticks : int
+        Extra whole ticks of command delay (a slower board or link): the plant applies
+        ``d_{j-1-k}`` (``d_{j-k}`` with ``zero_delay``), drives before t = 0 being 0.
     fields : iterable of str, optional
         Per-tick fields of :class:`EpisodeRecord` to record (names in :data:`RECORD_FIELDS`);
         ``None`` records all. A field left out has shape ``(0, B)``; leaving out the ground
@@ -162,36 +173,18 @@ def simulate_episode(
     -------
     EpisodeRecord
     """
+    x, sp, T, lag = prepare_episode(
+        plant,
+        controller,
+        amplifier,
+        setpoint_rad,
+        duration_s,
+        initial_hub_angle_rad=initial_hub_angle_rad,
+        zero_delay=zero_delay,
+        command_delay_ticks=command_delay_ticks,
+    )
     B = plant.batch
-    if controller.batch != B or amplifier.batch != B:
-        raise ControlError(
-            f"batch sizes differ: plant {B}, controller {controller.batch}, "
-            f"amplifier {amplifier.batch}"
-        )
-    if plant.config.drive != amplifier.mode:
-        raise ControlError(
-            f"plant drive {plant.config.drive!r} does not match amplifier mode {amplifier.mode!r}"
-        )
-    if abs(controller.dt_s - plant.dt_s) > 1e-12 or abs(amplifier.dt_s - plant.dt_s) > 1e-12:
-        raise ControlError(
-            f"sample periods differ: plant {plant.dt_s}, controller {controller.dt_s}, "
-            f"amplifier {amplifier.dt_s}"
-        )
-    duration = float(duration_s)
-    if not np.isfinite(duration) or duration <= 0:
-        raise ControlError(f"duration_s must be a finite number > 0, got {duration_s!r}")
-    sp = np.broadcast_to(np.asarray(setpoint_rad, dtype=float), (B,)).copy()
-    if not np.isfinite(sp).all():
-        raise ControlError(f"setpoint_rad must be finite, got {setpoint_rad!r}")
-    T = round(duration / plant.dt_s)
-    x = plant.initial_state(initial_hub_angle_rad)
-    amplifier.reset()
-    # Filters at rest on the noise-free readings of the rest state: the quantized initial
-    # angle and zero deflection (no noise is drawn here, so seeded runs match the graph).
-    enc = plant.params.encoder
-    theta0 = np.broadcast_to(np.asarray(initial_hub_angle_rad, dtype=float), (B,))
-    controller.reset(np.asarray(encoder_counts(theta0, enc) * enc.resolution_rad, float), 0.0)
-    want = _resolve_fields(fields)
+    want = resolve_fields(fields)
     # the ground truth of a whole episode as (T, B, 5) when any of it is wanted; for the limit
     # flags alone one (B, 5) product per tick, its hub angle kept; flags after the loop
     want_truth = any(k in want for k in Plant.TRUTH_OUTPUTS)
@@ -224,6 +217,7 @@ def simulate_episode(
     ctrl = controller.step_readings
     amp = amplifier.drive_of
     d_prev = np.zeros(B)
+    pending = [d_prev] * lag
     for j in range(T):
         c, theta_m, v, y = sense(x)
         if want_truth:
@@ -246,8 +240,15 @@ def simulate_episode(
             drive[j] = d
         if rec_sat:
             saturated[j] = sat
-        x = step(x, d if zero_delay else d_prev)
-        d_prev = d
+        if lag == 1:
+            x = step(x, d_prev)
+            d_prev = d
+        elif lag == 0:
+            x = step(x, d)
+        else:  # ring buffer of the last `lag` drives: slot j % lag holds d_{j-lag}
+            slot = j % lag
+            x = step(x, pending[slot])
+            pending[slot] = d
     tr = {
         k: np.ascontiguousarray(truth[:, :, i]) if k in want else np.zeros((0, B))
         for i, k in enumerate(Plant.TRUTH_OUTPUTS)
@@ -278,7 +279,67 @@ def simulate_episode(
     )
 
 
-def _resolve_fields(fields: Iterable[str] | None) -> frozenset[str]:
+def prepare_episode(
+    plant: Plant,
+    controller: TipFeedbackController,
+    amplifier: Amplifier,
+    setpoint_rad: float | FloatArray,
+    duration_s: float,
+    *,
+    initial_hub_angle_rad: float | FloatArray = 0.0,
+    zero_delay: bool = False,
+    command_delay_ticks: int = 0,
+) -> tuple[FloatArray, FloatArray, int, int]:
+    """Validate an episode's inputs and reset the controller and amplifier for it.
+
+    The one definition of how an episode starts, shared by :func:`simulate_episode` and any
+    compiled loop that runs the same episode (``flexlink_tuning.kernel``).
+
+    Returns
+    -------
+    tuple
+        ``(x0 (B, n_states), setpoint (B,) [rad], T ticks, lag)``: the plant applies
+        ``d_{j-lag}`` at tick ``j`` (``lag = 1 + command_delay_ticks``, one less with
+        ``zero_delay``).
+    """
+    B = plant.batch
+    if controller.batch != B or amplifier.batch != B:
+        raise ControlError(
+            f"batch sizes differ: plant {B}, controller {controller.batch}, "
+            f"amplifier {amplifier.batch}"
+        )
+    if plant.config.drive != amplifier.mode:
+        raise ControlError(
+            f"plant drive {plant.config.drive!r} does not match amplifier mode {amplifier.mode!r}"
+        )
+    if abs(controller.dt_s - plant.dt_s) > 1e-12 or abs(amplifier.dt_s - plant.dt_s) > 1e-12:
+        raise ControlError(
+            f"sample periods differ: plant {plant.dt_s}, controller {controller.dt_s}, "
+            f"amplifier {amplifier.dt_s}"
+        )
+    duration = float(duration_s)
+    if not np.isfinite(duration) or duration <= 0:
+        raise ControlError(f"duration_s must be a finite number > 0, got {duration_s!r}")
+    sp = np.broadcast_to(np.asarray(setpoint_rad, dtype=float), (B,)).copy()
+    if not np.isfinite(sp).all():
+        raise ControlError(f"setpoint_rad must be finite, got {setpoint_rad!r}")
+    T = round(duration / plant.dt_s)
+    k = command_delay_ticks
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= 1000:
+        raise ControlError(f"command_delay_ticks must be an integer in [0, 1000], got {k!r}")
+    lag = int(k) + (0 if zero_delay else 1)
+    x = plant.initial_state(initial_hub_angle_rad)
+    amplifier.reset()
+    # Filters at rest on the noise-free readings of the rest state: the quantized initial
+    # angle and zero deflection (no noise is drawn here, so seeded runs match the graph).
+    enc = plant.params.encoder
+    theta0 = np.broadcast_to(np.asarray(initial_hub_angle_rad, dtype=float), (B,))
+    controller.reset(np.asarray(encoder_counts(theta0, enc) * enc.resolution_rad, float), 0.0)
+    return x, sp, T, lag
+
+
+def resolve_fields(fields: Iterable[str] | None) -> frozenset[str]:
+    """Check a field selection against :data:`RECORD_FIELDS` (None: all of them)."""
     if fields is None:
         return RECORD_FIELDS
     want = frozenset(fields)

@@ -151,6 +151,32 @@ class TipFeedbackController:
         self._kp, self._kd, self._kf = arrays
         self._neg_kp = -self._kp  # -kp * e, as eq. 4.1 is written (negation is exact)
 
+    def step_constants(self) -> dict[str, FloatArray | float]:
+        """Return the numbers :meth:`step` uses, for a compiled loop that runs the same rule.
+
+        Returns
+        -------
+        dict
+            ``b0``, ``a1`` (filter recursion ``r_k = b0 (v_k - v_{k-1}) - a1 r_{k-1}``),
+            ``output_limit_v`` [V], and ``neg_kp``, ``kd``, ``kf`` (copies, shape (B,)).
+        """
+        return {
+            "b0": self._b0,
+            "a1": self._a1,
+            "output_limit_v": self.output_limit_v,
+            "neg_kp": self._neg_kp.copy(),
+            "kd": self._kd.copy(),
+            "kf": self._kf.copy(),
+        }
+
+    def filter_state(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Return the live filter state (B,): hub rate, tip rate, last angle, last deflection.
+
+        Writable views of the controller's own state, so a compiled loop that ran the filters
+        elsewhere leaves the controller where :meth:`step` would have.
+        """
+        return self.hub_rate_rad_s, self.tip_rate_m_s, self._prev_theta, self._prev_y
+
     def reset(
         self, hub_angle_rad: float | FloatArray = 0.0, tip_deflection_m: float | FloatArray = 0.0
     ) -> None:

@@ -111,6 +111,29 @@ class Amplifier:
         p = self.params
         return p.current_gain_a_v if self.mode == "current" else p.voltage_gain_v_v
 
+    def step_constants(self) -> dict[str, float | bool]:
+        """Return the numbers :meth:`apply` uses, for a compiled loop that runs the same rules.
+
+        Returns
+        -------
+        dict
+            ``current`` (mode), ``current_gain_a_v``, ``peak_current_a``,
+            ``max_continuous_current_a``, ``continuous_a2`` (fold-back threshold [A^2]),
+            ``decay`` (``e^{-dt/tau}`` of the I^2t filter), ``voltage_gain_v_v``,
+            ``max_voltage_v``.
+        """
+        p = self.params
+        return {
+            "current": self.mode == "current",
+            "current_gain_a_v": p.current_gain_a_v,
+            "peak_current_a": p.peak_current_a,
+            "max_continuous_current_a": p.max_continuous_current_a,
+            "continuous_a2": self._cont2,
+            "decay": self._decay,
+            "voltage_gain_v_v": p.voltage_gain_v_v,
+            "max_voltage_v": p.max_voltage_v,
+        }
+
     def reset(self) -> None:
         """Zero the thermal state and the bad-command counters."""
         self.bad_command_count[:] = 0

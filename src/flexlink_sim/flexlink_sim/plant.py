@@ -225,6 +225,68 @@ class Plant:
         )
         self.compliance_limited = np.zeros(self.batch, dtype=bool)
 
+    def step_constants(self) -> dict[str, FloatArray | float | bool]:
+        """Return the constants of :meth:`step`, :meth:`sense` and :meth:`truth_outputs`.
+
+        For a compiled episode loop (``flexlink_tuning.kernel``) that must run this plant's
+        rules with this plant's numbers: it takes them from here rather than rebuilding them.
+        Arrays are read-only views; ``n = n_states``.
+
+        Returns
+        -------
+        dict
+            ``phi_t`` (n, n) ``Phi^T`` (``x @ phi_t = Phi x``); ``emf_col`` (n,) back-EMF
+            current ``K_b N_r theta_dot / R_a`` of ``x`` [A]; ``theta_col`` (n,) hub angle of
+            ``Phi x`` [rad]; ``gamma`` (n,) ``Gamma``; ``gamma_theta`` hub angle of ``Gamma``;
+            ``pos_proj``, ``vel_proj`` (n,) hard-stop projections; ``rate_row`` (n,) hub rate;
+            ``low_rad``, ``high_rad`` stop angles (+-inf without hard stops); ``current``
+            (current drive: voltage compliance applies) and ``imax_a`` (its current bound
+            ``V_max / R_a``); ``sense_cols`` (n, 2) hub angle and bridge voltage;
+            ``resolution_rad``, ``floor`` (encoder rule), ``adc_lsb_v``, ``adc_half``
+            (``2**(bits-1)``), ``volts_per_strain``, ``deflection_per_strain`` (eq. 3.41),
+            ``noise_std_v``; ``truth_cols`` (n, 5) the :attr:`TRUTH_OUTPUTS`.
+        """
+        n = self.n_states
+        res, floor, lsb, half, vps, k_defl = self._sense_consts
+
+        def ro(a: FloatArray) -> FloatArray:
+            v = a.view()
+            v.flags.writeable = False
+            return v
+
+        return {
+            "phi_t": ro(self._W[:, :n]),
+            "emf_col": ro(self._W[:, n]),
+            "theta_col": ro(self._W[:, n + 1]),
+            "gamma": ro(self._Gamma),
+            "gamma_theta": self._gamma_theta,
+            "pos_proj": ro(self._pos_proj),
+            "vel_proj": ro(self._vel_proj),
+            "rate_row": ro(self._rate_row),
+            "low_rad": float(self._low),
+            "high_rad": float(self._high),
+            "current": self._current,
+            "imax_a": float(self._imax),
+            "sense_cols": ro(self._sense_cols),
+            "resolution_rad": float(res),
+            "floor": bool(floor),
+            "adc_lsb_v": float(lsb),
+            "adc_half": float(half),
+            "volts_per_strain": float(vps),
+            "deflection_per_strain": float(k_defl),
+            "noise_std_v": float(self._noise_std),
+            "truth_cols": ro(self._truth_cols),
+        }
+
+    def noise_generator(self) -> np.random.Generator | None:
+        """Return the generator :meth:`sense` draws the gauge noise from (None: noise-free).
+
+        :meth:`sense` draws ``B`` standard normals per call when ``noise_std_v > 0``; a caller
+        that simulates ``T`` ticks elsewhere draws ``standard_normal((T, B))`` from it, the same
+        numbers in the same order.
+        """
+        return self._rng if self._noise_std > 0.0 else None
+
     # -----------------------------------------------------------------------------------------
     def initial_state(self, hub_angle_rad: float | FloatArray = 0.0) -> FloatArray:
         """States at rest and undeflected at the given hub angle(s).
@@ -514,13 +576,16 @@ class Plant:
         """Hub at (or beyond) the high limit switch, elementwise on angles [rad] of any shape."""
         return hub_angle_rad >= self._high - _STOP_TOL_RAD
 
-    def with_batch(self, batch: int) -> Plant:
-        """Return a noise-free plant of the same model with ``batch`` arms (no model rebuild).
+    def with_batch(self, batch: int, noise_seed: int | None = None) -> Plant:
+        """Return a plant of the same model with ``batch`` arms (no model rebuild).
 
         Parameters
         ----------
         batch : int
             Number of plants ``B`` (>= 1).
+        noise_seed : int, optional
+            ``None``: noise-free sensors; an int: a fresh generator seeded with it (as the
+            constructor's ``noise_seed``).
 
         Returns
         -------
@@ -532,6 +597,6 @@ class Plant:
         new = copy.copy(self)
         new.batch = int(batch)
         new._shape = (new.batch, self.n_states)
-        new._rng = None
+        new._rng = np.random.default_rng(noise_seed) if noise_seed is not None else None
         new.compliance_limited = np.zeros(new.batch, dtype=bool)
         return new

@@ -1,8 +1,10 @@
 """The ``batch`` backend: a whole population stepped together, in process, no ROS.
 
 Each call builds one ``flexlink_sim`` plant, amplifier and ``flexlink_control`` tip-feedback
-controller with a batch of ``N`` (one candidate per batch row) and runs the same offline episode
-simulator the tests compare with the node graph (``flexlink_control.episode.simulate_episode``),
+controller with a batch of ``N`` (one candidate per batch row) and runs their episode on the
+compiled kernel (:mod:`flexlink_tuning.kernel`, default ``engine="kernel"``: the same rules with
+the objects' own constants, tested equal to the numpy loop) or on the numpy reference the tests
+compare with the node graph (``engine="numpy"``: ``flexlink_control.episode.simulate_episode``),
 then scores the measured tip position ``L * encoder angle + strain-gauge deflection`` with
 :func:`~flexlink_tuning.scoring.score_episode`. No second implementation of physics or control.
 
@@ -73,16 +75,21 @@ class BatchBackend:
         Largest batch simulated at once by :meth:`__call__`; a longer list of candidates is
         split into chunks of at most this many rows (memory ~ 40 B x chunk x ticks). The
         fitness of a candidate does not depend on the chunking.
+    engine : {"kernel", "numpy"}
+        The compiled episode kernel (default) or the numpy reference loop.
     """
 
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
     fitness: FitnessSettings = field(default_factory=FitnessSettings)
     chunk_size: int = 1000
+    engine: Literal["kernel", "numpy"] = "kernel"
 
     def __post_init__(self) -> None:
         c = self.chunk_size
         if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
             raise TuningError(f"chunk_size must be an integer >= 1, got {c!r}")
+        if self.engine not in ("kernel", "numpy"):
+            raise TuningError(f"engine must be 'kernel' or 'numpy', got {self.engine!r}")
 
     def params(self) -> PlantParams:
         """Return the validated physical preset."""
@@ -119,6 +126,12 @@ class BatchBackend:
             batch=n,
         )
         amp = Amplifier(params.amplifier, mode="current", batch=n, dt_s=ep.dt_s)
+        if self.engine == "kernel":
+            from flexlink_tuning.kernel import simulate_episode_kernel  # noqa: PLC0415 (numba)
+
+            return simulate_episode_kernel(
+                plant, ctrl, amp, ep.setpoint_rad, ep.duration_s, fields=fields
+            )
         with np.errstate(all="ignore"):
             return simulate_episode(plant, ctrl, amp, ep.setpoint_rad, ep.duration_s, fields=fields)
 
