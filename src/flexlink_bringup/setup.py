@@ -18,6 +18,7 @@ setup(
             glob("config/*.yaml") + glob("config/*.json") + glob("config/*.xml"),
         ),
         ("share/" + package_name + "/config/gains", glob("config/gains/*.yaml")),
+        ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

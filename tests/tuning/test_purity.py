@@ -17,6 +17,9 @@ PURE = [
     "outputs",
     "batch",
     "session",
+    "kernel",
+    "scenarios",
+    "scenario_report",
 ]
 
 

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,7 @@ __all__ = [
     "StrainGaugeParams",
     "load_preset",
     "preset_path",
+    "with_overrides",
 ]
 
 
@@ -418,3 +420,46 @@ def _check_consistency(p: PlantParams, path: Path) -> None:
                 f"{path}: field 'payload.tip_mass_kg' = {pay.tip_mass_kg} does not follow from "
                 f"payload.compound_inertia_kg_m2: (J_ee - rho_A L^3/3)/L^2 = {derived:.6g} kg"
             )
+
+
+def with_overrides(params: PlantParams, overrides: Mapping[str, Any]) -> PlantParams:
+    """Return ``params`` with some fields replaced, validated like a preset file's values.
+
+    Parameters
+    ----------
+    params : PlantParams
+        A loaded preset.
+    overrides : mapping of str to value
+        ``"section.field": value`` (e.g. ``"link.youngs_modulus_pa": 1.6e11``).
+
+    Returns
+    -------
+    PlantParams
+        A new object (``source`` names the preset and the overrides).
+
+    Raises
+    ------
+    PresetError
+        Unknown section or field, bad value, or an inconsistent result (same rules as
+        :func:`load_preset`).
+    """
+    if not overrides:
+        return params
+    where = f"{params.source} with overrides {dict(overrides)}"
+    changes: dict[str, dict[str, Any]] = {}
+    for key, raw in overrides.items():
+        section, _, name = str(key).partition(".")
+        cls = _SECTIONS.get(section)
+        if cls is None:
+            raise PresetError(f"{where}: unknown section {section!r} in override {key!r}")
+        f = next((f for f in fields(cls) if f.name == name), None)
+        if f is None:
+            raise PresetError(f"{where}: unknown field {key!r}")
+        changes.setdefault(section, {})[name] = _check_value(section, f, raw, f"{where}: {key!r}")
+    new = replace(
+        params,
+        source=where,
+        **{s: replace(getattr(params, s), **vals) for s, vals in changes.items()},
+    )
+    _check_consistency(new, Path(where))
+    return new

@@ -49,6 +49,7 @@ def tune(
     budget: int | None = None,
     callback: Callable[[dict[str, Any]], None] | None = None,
     plots: bool = True,
+    extra_settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run a resumable tuning and write its files.
 
@@ -73,6 +74,8 @@ def tune(
         Progress hook, called with each iteration's history record.
     plots : bool, optional
         Write the PNG figures.
+    extra_settings : dict, optional
+        More JSON-able settings a checkpoint must match (a scenario set and its objective).
 
     Returns
     -------
@@ -87,6 +90,7 @@ def tune(
         "backend": backend,
         "episode": asdict(settings.episode),
         "fitness": asdict(settings.fitness),
+        **(extra_settings or {}),
     }
     result = run(
         optimizer,

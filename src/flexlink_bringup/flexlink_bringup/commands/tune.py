@@ -17,6 +17,8 @@ from typing import Any
 from flexlink_tuning.batch import BatchBackend
 from flexlink_tuning.executors import PoolEvaluator, make_executor
 from flexlink_tuning.outputs import jsonable
+from flexlink_tuning.scenario_report import plot_scenarios, scenario_table, write_scenario_table
+from flexlink_tuning.scenarios import ScenarioBackend, load_scenarios
 from flexlink_tuning.session import tune
 from flexlink_tuning.settings import load_tuning_settings
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -90,6 +92,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="graph backend: comma-separated ROS domain ids of several graphs "
         "that share the population (default: this shell's ROS_DOMAIN_ID)",
     )
+    parser.add_argument(
+        "--engine",
+        choices=["kernel", "numpy"],
+        default="kernel",
+        help="batch backend: the compiled episode kernel (default) or the numpy reference loop",
+    )
+    parser.add_argument(
+        "--scenarios",
+        default=None,
+        help="scenario set (config/scenarios/NAME.yaml or a path): score every candidate on "
+        "every scenario and tune the --objective (batch backend)",
+    )
+    parser.add_argument(
+        "--objective",
+        choices=["worst", "mean", "cvar"],
+        default="worst",
+        help="with --scenarios: aggregate of the per-scenario fitness (default worst)",
+    )
+    parser.add_argument(
+        "--cvar-alpha",
+        type=float,
+        default=0.2,
+        help="with --objective cvar: fraction of the worst scenarios averaged (default 0.2)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -109,8 +135,26 @@ def main(args: argparse.Namespace) -> int:
     kind = args.executor or ("dask" if args.scheduler else "inline")
     backend: Any
     close_backend = None
-    if args.backend == "batch":
-        backend = BatchBackend(settings.episode, settings.fitness)
+    scenario_backend = None
+    if args.scenarios is not None:
+        if args.backend != "batch":
+            raise ValueError("--scenarios needs the batch backend")
+        sset = load_scenarios(args.scenarios)
+        if args.preset:
+            sset = sset.with_preset(args.preset)
+        if args.model:
+            raise ValueError("--model does not apply to --scenarios: each scenario names its model")
+        scenario_backend = ScenarioBackend(
+            sset,
+            settings.episode,
+            settings.fitness,
+            objective=args.objective,
+            cvar_alpha=args.cvar_alpha,
+            engine=args.engine,
+        )
+        backend = scenario_backend
+    elif args.backend == "batch":
+        backend = BatchBackend(settings.episode, settings.fitness, engine=args.engine)
     else:
         if kind != "inline":
             raise ValueError(
@@ -147,6 +191,7 @@ def main(args: argparse.Namespace) -> int:
     )
     show = not args.no_progress and sys.stderr.isatty()
     lines = not args.no_progress and not show  # not on a terminal: one line per iteration
+    extra = scenario_backend.settings() if scenario_backend is not None else None
     try:
         if show:
             with Progress(
@@ -179,6 +224,7 @@ def main(args: argparse.Namespace) -> int:
                     budget=args.budget,
                     callback=progress,
                     plots=not args.no_plots,
+                    extra_settings=extra,
                 )
         else:
 
@@ -201,7 +247,10 @@ def main(args: argparse.Namespace) -> int:
                 budget=args.budget,
                 callback=progress_line if lines else None,
                 plots=not args.no_plots,
+                extra_settings=extra,
             )
+        if scenario_backend is not None:
+            _scenario_outputs(scenario_backend, summary, args.out, plots=not args.no_plots)
     finally:
         close()
         if close_backend is not None:
@@ -217,6 +266,14 @@ def main(args: argparse.Namespace) -> int:
             f"{summary['wall_time_s']:.2f} s ({summary['stop_reason']})"
         )
         print(f"gains: {summary['out']['gains']}")
+        if scenario_backend is not None:
+            rob = summary["scenarios"]
+            print(
+                f"{args.objective} over {len(rob['table'])} scenarios of "
+                f"{rob['set']}: worst F={rob['worst_fitness_m2s']:.6g} m^2 s "
+                f"({rob['worst_scenario']}), unsafe in {rob['unsafe_count']}: "
+                f"{summary['out']['scenarios_csv']}"
+            )
     return 0
 
 
@@ -269,3 +326,26 @@ def backend_episode(backend: Any, episode: Any) -> None:
     """Give the graph backend(s) the episode settings adopted from the running plant."""
     for b in getattr(backend, "backends", [backend]):
         b.evaluator.episode = episode
+
+
+def _scenario_outputs(
+    backend: ScenarioBackend, summary: dict[str, Any], out: Path, *, plots: bool
+) -> None:
+    """Per-scenario table (CSV/JSON) and figure of the best gains, added to the summary."""
+    g = summary["best_gains"]
+    gains = [g["kp"], g["kd"], g["kf"]]
+    rows = scenario_table(backend, gains)
+    csv_path, json_path = write_scenario_table(out, rows)
+    summary["out"] |= {"scenarios_csv": str(csv_path), "scenarios_json": str(json_path)}
+    if plots:
+        summary["out"]["scenarios_png"] = str(plot_scenarios(out, backend, gains))
+    worst = max(rows, key=lambda r: r["fitness_m2s"])
+    summary["scenarios"] = {
+        "set": backend.scenarios.name,
+        "objective": backend.objective,
+        "worst_fitness_m2s": worst["fitness_m2s"],
+        "worst_scenario": worst["scenario"],
+        "unsafe_count": sum(r["unsafe"] for r in rows),
+        "table": rows,
+    }
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=1), encoding="utf-8")
