@@ -92,8 +92,9 @@ class BatchBackend:
             raise TuningError(f"engine must be 'kernel' or 'numpy', got {self.engine!r}")
 
     def params(self) -> PlantParams:
-        """Return the validated physical preset."""
-        return load_preset(self.episode.preset)
+        """Return the validated physical preset (read once per process, with the plant)."""
+        ep = self.episode
+        return _base_plant(ep.preset, ep.model, ep.dt_s).params
 
     @property
     def target_m(self) -> float:

@@ -84,16 +84,21 @@ _FLOAT_FIELDS = (
 _TRUTH = _FLOAT_FIELDS[5:]  # = Plant.TRUTH_OUTPUTS, in order
 
 
+#: Rows stepped together by one thread: their ticks are independent chains, so the CPU
+#: overlaps their latencies (one row alone is a chain of dependent divisions and sums).
+LANES = 8
+
+
 @numba.njit(parallel=True, cache=True, fastmath=False, nogil=True)
 def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
     n_ticks: int,
-    case: NDArray[np.int64],
-    lag: NDArray[np.int64],
+    block_case: NDArray[np.int64],
+    block_start: NDArray[np.int64],
+    block_len: NDArray[np.int64],
+    case_lag: NDArray[np.int64],
     n_st: NDArray[np.int64],
     cst: FloatArray,
-    phi_t: FloatArray,
-    emf_col: FloatArray,
-    theta_col: FloatArray,
+    w_all: FloatArray,
     gamma: FloatArray,
     pos_proj: FloatArray,
     vel_proj: FloatArray,
@@ -118,22 +123,33 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
 ) -> None:
     """Run ``n_ticks`` ticks for every row (see the module docstring for the rules).
 
-    ``row_const`` (R, 7): setpoint, -kp, kd, kf, and the controller's initial last angle, last
-    deflection; ``state`` (R, 5) in/out: hub rate, tip rate, last angle, last deflection,
-    thermal. Outputs are row-major (R, T) (``out_f`` (F, R, T)).
+    Rows come in blocks of at most :data:`LANES` rows of one case. ``row_const`` (R, 4):
+    setpoint, -kp, kd, kf; ``state`` (R, 5) in/out: hub rate, tip rate, last angle, last
+    deflection, thermal. Outputs are row-major (R, T) (``out_f`` (F, R, T)). Per row, every
+    operation is the numpy code's, in its order (the sums over states run over k ascending).
     """
-    n_rows = case.shape[0]
     nmax = x0.shape[1]
-    lmax = 1
-    for r in range(n_rows):
-        lmax = max(lmax, lag[r])
-    for r in numba.prange(n_rows):
-        c = case[r]
+    ncol = nmax + 2
+    n_blocks = block_case.shape[0]
+    for bl in numba.prange(n_blocks):
+        c = block_case[bl]
+        r0 = block_start[bl]
+        nl = block_len[bl]
         n = n_st[c]
-        k_lag = lag[r]
-        x = x0[r].copy()
-        xn = np.zeros(nmax)
-        pend = np.zeros(lmax)
+        k_lag = case_lag[c]
+        wc = w_all[c]
+        sc = sense_cols[c]
+        tc = truth_cols[c]
+        x = np.zeros((nmax, LANES))
+        for ln in range(nl):
+            for k in range(nmax):
+                x[k, ln] = x0[r0 + ln, k]
+        xn = np.zeros((ncol, LANES))
+        pend = np.zeros((max(k_lag, 1), LANES))
+        slot = 0
+        th = np.zeros(LANES)
+        vo = np.zeros(LANES)
+        dv = np.zeros(LANES)
         gth, low, high = cst[c, _GTH], cst[c, _LOW], cst[c, _HIGH]
         is_cur, imax = cst[c, _CUR] != 0.0, cst[c, _IMAX]
         res, floor_q, lsb, half = cst[c, _RES], cst[c, _FLOOR] != 0.0, cst[c, _LSB], cst[c, _HALF]
@@ -144,140 +160,175 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
         amp_cur, gi, peak, cont = cst[c, _ACUR] != 0.0, cst[c, _GI], cst[c, _PEAK], cst[c, _CONT]
         cont2, decay, gv, vmax = cst[c, _CONT2], cst[c, _DECAY], cst[c, _GV], cst[c, _VMAX]
         one_m_decay = 1.0 - decay
-        sp, neg_kp, kd, kf = row_const[r, 0], row_const[r, 1], row_const[r, 2], row_const[r, 3]
-        rate, tip_rate, p_th, p_y = state[r, 0], state[r, 1], state[r, 2], state[r, 3]
-        thermal = state[r, 4]
-        lim_flag = False
-        n_bad = 0
+        sp = np.zeros(LANES)
+        neg_kp = np.zeros(LANES)
+        kd = np.zeros(LANES)
+        kf = np.zeros(LANES)
+        rate = np.zeros(LANES)
+        tip_rate = np.zeros(LANES)
+        p_th = np.zeros(LANES)
+        p_y = np.zeros(LANES)
+        thermal = np.zeros(LANES)
+        n_bad = np.zeros(LANES, dtype=np.int64)
+        lim_flag = np.zeros(LANES, dtype=np.bool_)
+        for ln in range(nl):
+            r = r0 + ln
+            sp[ln], neg_kp[ln], kd[ln], kf[ln] = (
+                row_const[r, 0],
+                row_const[r, 1],
+                row_const[r, 2],
+                row_const[r, 3],
+            )
+            rate[ln], tip_rate[ln], p_th[ln], p_y[ln] = (
+                state[r, 0],
+                state[r, 1],
+                state[r, 2],
+                state[r, 3],
+            )
+            thermal[ln] = state[r, 4]
         for j in range(n_ticks):
-            # --- sensors (Plant._sense_arrays) ---
-            th = 0.0
-            vo = 0.0
+            # --- sensors (Plant._sense_arrays): theta, volts = x @ sense_cols ---
+            for ln in range(LANES):
+                th[ln] = 0.0
+                vo[ln] = 0.0
             for k in range(n):
-                th += x[k] * sense_cols[c, k, 0]
-                vo += x[k] * sense_cols[c, k, 1]
-            ratio = th / res
-            q = np.floor(ratio) if floor_q else np.rint(ratio)
-            cnt = np.int64(q)
-            if has_noise:
-                vo = vo + nstd * noise[r, j]
-            code = np.rint(vo / lsb)
-            # explicit comparisons, as np.maximum / np.minimum: a NaN stays NaN
-            if code < -half:  # noqa: PLR1730
-                code = -half
-            if code > half - 1.0:  # noqa: PLR1730
-                code = half - 1.0
-            sampled = code * lsb
-            defl = (sampled / vps) * k_defl
-            angle = np.float64(cnt) * res
-            if not math.isfinite(defl):
-                err_tick[r] = j  # the numpy controller raises here
-                break
-            # --- ground truth (Plant.truth_outputs) ---
+                s0 = sc[k, 0]
+                s1 = sc[k, 1]
+                for ln in range(LANES):
+                    th[ln] += x[k, ln] * s0
+                    vo[ln] += x[k, ln] * s1
+            # --- ground truth (Plant.truth_outputs), before the step changes x ---
             if want_theta:
                 for m in range(5):
                     if m == 0 or want_float[5 + m]:
-                        acc = 0.0
-                        for k in range(n):
-                            acc += x[k] * truth_cols[c, k, m]
-                        if m == 0:
-                            out_theta[r, j] = acc
-                        if want_float[5 + m]:
-                            out_f[5 + m, r, j] = acc
-            # --- eq. 4.1 (TipFeedbackController._step_core) ---
-            rate = rate * minus_a1 + b0 * (angle - p_th)
-            tip_rate = tip_rate * minus_a1 + b0 * (defl - p_y)
-            p_th = angle
-            p_y = defl
-            u = neg_kp * (angle - sp) - kd * rate
-            u -= kf * tip_rate
-            if u < -ulim:  # noqa: PLR1730 (NaN kept)
-                u = -ulim
-            if u > ulim:  # noqa: PLR1730
-                u = ulim
-            # --- amplifier (Amplifier.drive_of / apply) ---
-            cmd = u
-            if not math.isfinite(cmd):
-                n_bad += 1
-                cmd = 0.0
-            if amp_cur:
-                lim = cont if thermal > cont2 else peak
-                raw = gi * cmd
-                d = raw
-                if d < -lim:  # noqa: PLR1730 (NaN kept)
-                    d = -lim
-                if d > lim:  # noqa: PLR1730
-                    d = lim
-                thermal = decay * thermal + one_m_decay * (d * d)
-            else:
-                raw = gv * cmd
-                d = raw
-                if d < -vmax:  # noqa: PLR1730 (NaN kept)
-                    d = -vmax
-                if d > vmax:  # noqa: PLR1730
-                    d = vmax
-            sat = d != raw
-            if want_float[0]:
-                out_f[0, r, j] = angle
-            if want_counts:
-                out_counts[r, j] = cnt
-            if want_float[1]:
-                out_f[1, r, j] = sampled
-            if want_float[2]:
-                out_f[2, r, j] = defl
-            if want_float[3]:
-                out_f[3, r, j] = u
-            if want_float[4]:
-                out_f[4, r, j] = d
-            if want_sat:
-                out_sat[r, j] = sat
-            # --- command delay: the plant applies d_{j - lag} ---
-            if k_lag == 0:
-                dv = d
-            else:
-                slot = j % k_lag
-                dv = pend[slot]
-                pend[slot] = d
-            # --- plant step (Plant._step_batch) ---
-            emf = 0.0
-            thn = 0.0
-            for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += x[k] * phi_t[c, k, i]
-                xn[i] = acc
-            for k in range(n):
-                emf += x[k] * emf_col[c, k]
-                thn += x[k] * theta_col[c, k]
-            if is_cur:
-                total = dv + emf
-                lim_flag = abs(total) > imax
-                if lim_flag:
-                    dv = math.copysign(imax, total) - emf
-            for i in range(n):
-                x[i] = dv * gamma[c, i] + xn[i]
-            theta = dv * gth + thn
-            if theta > high or theta < low:
-                if theta > high:
-                    limit, outward = high, 1.0
+                        for ln in range(nl):
+                            acc = 0.0
+                            for k in range(n):
+                                acc += x[k, ln] * tc[k, m]
+                            if m == 0:
+                                out_theta[r0 + ln, j] = acc
+                            if want_float[5 + m]:
+                                out_f[5 + m, r0 + ln, j] = acc
+            for ln in range(nl):
+                r = r0 + ln
+                ratio = th[ln] / res
+                q = np.floor(ratio) if floor_q else np.rint(ratio)
+                cnt = np.int64(q)
+                v = vo[ln]
+                if has_noise:
+                    v = v + nstd * noise[r, j]
+                code = np.rint(v / lsb)
+                # explicit comparisons, as np.maximum / np.minimum: a NaN stays NaN
+                if code < -half:  # noqa: PLR1730
+                    code = -half
+                if code > half - 1.0:  # noqa: PLR1730
+                    code = half - 1.0
+                sampled = code * lsb
+                defl = (sampled / vps) * k_defl
+                angle = np.float64(cnt) * res
+                if not math.isfinite(defl) and err_tick[r] < 0:
+                    err_tick[r] = j  # the numpy controller raises here
+                # --- eq. 4.1 (TipFeedbackController._step_core) ---
+                rt = rate[ln] * minus_a1 + b0 * (angle - p_th[ln])
+                tr = tip_rate[ln] * minus_a1 + b0 * (defl - p_y[ln])
+                rate[ln] = rt
+                tip_rate[ln] = tr
+                p_th[ln] = angle
+                p_y[ln] = defl
+                u = neg_kp[ln] * (angle - sp[ln]) - kd[ln] * rt
+                u -= kf[ln] * tr
+                if u < -ulim:  # noqa: PLR1730 (NaN kept)
+                    u = -ulim
+                if u > ulim:  # noqa: PLR1730
+                    u = ulim
+                # --- amplifier (Amplifier.drive_of / apply) ---
+                cmd = u
+                if not math.isfinite(cmd):
+                    n_bad[ln] += 1
+                    cmd = 0.0
+                if amp_cur:
+                    lim = cont if thermal[ln] > cont2 else peak
+                    raw = gi * cmd
+                    d = raw
+                    if d < -lim:  # noqa: PLR1730
+                        d = -lim
+                    if d > lim:  # noqa: PLR1730
+                        d = lim
+                    thermal[ln] = decay * thermal[ln] + one_m_decay * (d * d)
                 else:
-                    limit, outward = low, -1.0
-                over = theta - limit
+                    raw = gv * cmd
+                    d = raw
+                    if d < -vmax:  # noqa: PLR1730
+                        d = -vmax
+                    if d > vmax:  # noqa: PLR1730
+                        d = vmax
+                if want_float[0]:
+                    out_f[0, r, j] = angle
+                if want_counts:
+                    out_counts[r, j] = cnt
+                if want_float[1]:
+                    out_f[1, r, j] = sampled
+                if want_float[2]:
+                    out_f[2, r, j] = defl
+                if want_float[3]:
+                    out_f[3, r, j] = u
+                if want_float[4]:
+                    out_f[4, r, j] = d
+                if want_sat:
+                    out_sat[r, j] = d != raw
+                # --- command delay: the plant applies d_{j - lag} ---
+                if k_lag == 0:
+                    dv[ln] = d
+                else:  # ring buffer: slot j mod lag holds d_{j - lag}
+                    dv[ln] = pend[slot, ln]
+                    pend[slot, ln] = d
+            if k_lag > 0:
+                slot += 1
+                if slot == k_lag:
+                    slot = 0
+            # --- plant step (Plant._step_batch): x @ W = [Phi x | emf current | theta(Phi x)]
+            for i in range(ncol):
+                for ln in range(LANES):
+                    xn[i, ln] = 0.0
+            for k in range(n):
+                for i in range(ncol):
+                    wki = wc[k, i]
+                    for ln in range(LANES):
+                        xn[i, ln] += x[k, ln] * wki
+            for ln in range(nl):
+                emf = xn[nmax, ln]
+                d_in = dv[ln]
+                if is_cur:
+                    total = d_in + emf
+                    lim_flag[ln] = abs(total) > imax
+                    if lim_flag[ln]:
+                        d_in = math.copysign(imax, total) - emf
                 for i in range(n):
-                    x[i] -= over * pos_proj[c, i]
-                hr = 0.0
-                for i in range(n):
-                    hr += x[i] * rate_row[c, i]
-                if outward * hr > 0.0:
+                    x[i, ln] = d_in * gamma[c, i] + xn[i, ln]
+                theta = d_in * gth + xn[nmax + 1, ln]
+                if theta > high or theta < low:
+                    if theta > high:
+                        limit, outward = high, 1.0
+                    else:
+                        limit, outward = low, -1.0
+                    over = theta - limit
                     for i in range(n):
-                        x[i] -= hr * vel_proj[c, i]
-        state[r, 0] = rate
-        state[r, 1] = tip_rate
-        state[r, 2] = p_th
-        state[r, 3] = p_y
-        state[r, 4] = thermal
-        bad_count[r] = n_bad
-        limited[r] = lim_flag
+                        x[i, ln] -= over * pos_proj[c, i]
+                    hr = 0.0
+                    for i in range(n):
+                        hr += x[i, ln] * rate_row[c, i]
+                    if outward * hr > 0.0:
+                        for i in range(n):
+                            x[i, ln] -= hr * vel_proj[c, i]
+        for ln in range(nl):
+            r = r0 + ln
+            state[r, 0] = rate[ln]
+            state[r, 1] = tip_rate[ln]
+            state[r, 2] = p_th[ln]
+            state[r, 3] = p_y[ln]
+            state[r, 4] = thermal[ln]
+            bad_count[r] = n_bad[ln]
+            limited[r] = lim_flag[ln]
 
 
 @dataclass
@@ -394,13 +445,13 @@ def simulate_cases(
     C = len(cases)
     nmax = max(cs.plant.n_states for cs in cases)
     cst = np.zeros((C, _NC))
-    phi_t = np.zeros((C, nmax, nmax))
-    vecs = {k: np.zeros((C, nmax)) for k in ("emf", "theta", "gamma", "pos", "vel", "rate")}
+    # per case x @ W = [Phi x (padded to nmax) | back-EMF current | theta of Phi x]
+    w_all = np.zeros((C, nmax, nmax + 2))
+    vecs = {k: np.zeros((C, nmax)) for k in ("gamma", "pos", "vel", "rate")}
     sense_cols = np.zeros((C, nmax, 2))
     truth_cols = np.zeros((C, nmax, 5))
     n_st = np.zeros(C, dtype=np.int64)
-    case_of = np.zeros(R, dtype=np.int64)
-    lag = np.zeros(R, dtype=np.int64)
+    case_lag = np.zeros(C, dtype=np.int64)
     row_const = np.zeros((R, 4))
     x0 = np.zeros((R, nmax))
     state = np.zeros((R, 5))
@@ -412,10 +463,10 @@ def simulate_cases(
         ac = cs.amplifier.step_constants()
         n = cs.plant.n_states
         n_st[i] = n
-        phi_t[i, :n, :n] = pc["phi_t"]
+        w_all[i, :n, :n] = pc["phi_t"]
+        w_all[i, :n, nmax] = pc["emf_col"]
+        w_all[i, :n, nmax + 1] = pc["theta_col"]
         for key, name in (
-            ("emf", "emf_col"),
-            ("theta", "theta_col"),
             ("gamma", "gamma"),
             ("pos", "pos_proj"),
             ("vel", "vel_proj"),
@@ -430,8 +481,7 @@ def simulate_cases(
             any_noise = True
             noisy.append((i, gen))
         a, b = int(starts[i]), int(starts[i + 1])
-        case_of[a:b] = i
-        lag[a:b] = lg
+        case_lag[i] = lg
         row_const[a:b, 0] = sp
         row_const[a:b, 1] = cc["neg_kp"]
         row_const[a:b, 2] = cc["kd"]
@@ -458,16 +508,24 @@ def simulate_cases(
     bad = np.zeros(R, dtype=np.int64)
     limited = np.zeros(R, dtype=np.bool_)
     err = np.full(R, -1, dtype=np.int64)
+    blocks = [
+        (i, a, min(LANES, int(starts[i + 1]) - a))
+        for i in range(C)
+        for a in range(int(starts[i]), int(starts[i + 1]), LANES)
+    ]
+    block_case, block_start, block_len = (
+        np.array(v, dtype=np.int64) for v in zip(*blocks, strict=True)
+    )
     with np.errstate(all="ignore"):
         _kernel(
             T,
-            case_of,
-            lag,
+            block_case,
+            block_start,
+            block_len,
+            case_lag,
             n_st,
             cst,
-            phi_t,
-            vecs["emf"],
-            vecs["theta"],
+            w_all,
             vecs["gamma"],
             vecs["pos"],
             vecs["vel"],
