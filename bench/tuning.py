@@ -10,6 +10,14 @@ Prints one JSON object (``python bench/tuning.py [--seeds 5] [--budget 2500] [--
   ``--dlsim-episodes`` episodes and scaled to 5000), and ``Plant.step`` alone batched; where
   the time of one tick goes (cProfile); with ``--graph`` the lockstep node graph as a multiple
   of real time.
+- ``kernel``: environment steps per second (closed-loop ticks x arms) of the compiled episode
+  kernel (``BatchBackend(engine="kernel")``, the default) with 1 and 2 threads, the numpy path
+  (``engine="numpy"``) and ``scipy.signal.dlsim`` (one episode per call) for B = 1, 50, 1000
+  (``kernel_steps_per_s`` by batch size); the numpy path's 100 x 50 budget (measured on
+  ``--numpy-generations`` generations, scaled).
+- ``robust``: the thesis GA (100 generations of 50, stall stop off) on the nominal arm and on
+  the 20 scenarios of ``config/scenarios/rig_uncertainty.yaml`` (population x scenarios in one
+  kernel call per generation): wall times and their ratio (target <= 10x).
 - ``comparison``: the thesis GA and BFO against pygad's GA, scipy's differential_evolution and
   nevergrad's NGOpt on the same fitness (eq. 4.2, batch backend) and the same evaluation budget,
   ``--seeds`` seeds each: best fitness, evaluations to come within 1 % of the best found by any
@@ -40,6 +48,7 @@ from flexlink_tuning.core import THESIS_BOUNDS, run
 from flexlink_tuning.ga import GeneticAlgorithm
 from flexlink_tuning.metrics import step_metrics
 from flexlink_tuning.outputs import jsonable
+from flexlink_tuning.scenarios import ScenarioBackend, load_scenarios
 from flexlink_tuning.settings import load_tuning_settings
 from scipy.optimize import differential_evolution
 
@@ -327,6 +336,7 @@ def speed(
         "target_budget_met_chunked": t_chunked <= 3.0,
         "speedup_chunked_vs_dlsim": t_dlsim * n_ep / t_chunked,
         "target_speedup_vs_dlsim": 10.0,
+        "load_average_1min": os.getloadavg()[0],
         "target_speedup_met_chunked": t_dlsim * n_ep / t_chunked >= 10.0,
         "dlsim_budget_is_extrapolated_from_episodes": dlsim_episodes,
         "dlsim_per_episode_s": t_dlsim,
@@ -339,6 +349,81 @@ def speed(
         "n_states": int(Phi.shape[0]),
         "profile_total_us_per_tick_B50": total_tick_us,
         "profile_us_per_tick_B50": dict(sorted(per_tick.items(), key=lambda kv: -kv[1])[:12]),
+    }
+
+
+def kernel_speed(
+    backend: BatchBackend, dlsim_per_episode_s: float, numpy_generations: int
+) -> dict[str, Any]:
+    """Steps per second by batch size: kernel (1, 2 threads), numpy path, dlsim; numpy budget."""
+    from flexlink_tuning import kernel  # noqa: PLC0415
+
+    rng = np.random.default_rng(1)
+    numpy_backend = replace(backend, engine="numpy")
+    ticks = backend.episode.n_ticks
+    out: dict[str, Any] = {"kernel_steps_per_s": {}, "numpy_steps_per_s": {}}
+    threads = (1, 2) if (os.cpu_count() or 1) >= 2 else (1,)
+    for b in (1, 50, 1000):
+        g = LO + rng.random((b, 3)) * (HI - LO)
+        by_threads = {}
+        for th in threads:
+            kernel.set_threads(th)
+            backend(g)  # warm-up
+            reps = 20 if b == 1 else (5 if b == 50 else 2)
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                backend(g)
+            by_threads[f"threads_{th}"] = reps * b * ticks / (time.perf_counter() - t0)
+        kernel.set_threads(None)
+        out["kernel_steps_per_s"][str(b)] = by_threads
+        reps = 2 if b == 1 else 1
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            numpy_backend(g)
+        out["numpy_steps_per_s"][str(b)] = reps * b * ticks / (time.perf_counter() - t0)
+    out["dlsim_steps_per_s"] = ticks / dlsim_per_episode_s
+    out["kernel_threads_default"] = kernel.set_threads(None)
+    # the numpy path as the GA calls it, on a few generations of 50, scaled to 100
+    t0 = time.perf_counter()
+    for _ in range(numpy_generations):
+        numpy_backend(LO + rng.random((50, 3)) * (HI - LO))
+    out["numpy_backend_budget_s_scaled"] = (time.perf_counter() - t0) * 100 / numpy_generations
+    out["numpy_budget_generations_measured"] = numpy_generations
+    out["numpy_speedup_vs_dlsim"] = (
+        dlsim_per_episode_s * 5000 / out["numpy_backend_budget_s_scaled"]
+    )
+    return out
+
+
+def robust_speed(backend: BatchBackend, settings: Any, seed: int = 0) -> dict[str, Any]:
+    """Thesis GA (100 x 50, no stall stop) nominal vs over the 20 rig_uncertainty scenarios."""
+    ga = replace(settings.ga, tolerance=0.0)
+    sset = load_scenarios("rig_uncertainty")
+    robust = ScenarioBackend(sset, backend.episode, backend.fitness)
+    robust(np.array([THESIS_GAINS["ga"]]))  # warm-up: 20 plant builds, kernel
+    t0 = time.perf_counter()
+    nominal = run(GeneticAlgorithm(ga, seed=seed), backend)
+    t_nom = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rob = run(GeneticAlgorithm(ga, seed=seed), robust)
+    t_rob = time.perf_counter() - t0
+    f_nom, _ = robust.evaluate_matrix(np.array([nominal.best_gains]))
+    f_rob, _ = robust.evaluate_matrix(np.array([rob.best_gains]))
+    return {
+        "scenarios": len(sset.scenarios),
+        "generations": nominal.iterations,
+        "population": ga.population,
+        "nominal_episodes": nominal.evaluations,
+        "robust_episodes": rob.evaluations * len(sset.scenarios),
+        "nominal_wall_s": t_nom,
+        "robust_wall_s": t_rob,
+        "robust_over_nominal_time": t_rob / t_nom,
+        "target_ratio": 10.0,
+        "target_met": t_rob / t_nom <= 10.0,
+        "nominal_best_gains": nominal.best_gains.tolist(),
+        "robust_best_gains": rob.best_gains.tolist(),
+        "nominal_gains_worst_scenario_fitness": float(f_nom.max()),
+        "robust_gains_worst_scenario_fitness": float(f_rob.max()),
     }
 
 
@@ -411,6 +496,13 @@ def main() -> int:
     ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")
     ap.add_argument("--skip-comparison", action="store_true")
     ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--skip-robust", action="store_true")
+    ap.add_argument(
+        "--numpy-generations",
+        type=int,
+        default=10,
+        help="generations of 50 the numpy path's budget is measured on (scaled to 100)",
+    )
     ap.add_argument("--methods", default=None, help="comma-separated subset of the comparison")
     args = ap.parse_args()
     settings = load_tuning_settings()
@@ -420,6 +512,14 @@ def main() -> int:
     if not args.skip_speed:
         chunks = tuple(int(c) for c in args.chunk_sizes.split(","))
         result["speed"] = speed(backend, args.dlsim_episodes, chunks)
+        result["kernel"] = kernel_speed(
+            backend, result["speed"]["dlsim_per_episode_s"], args.numpy_generations
+        )
+        result["speed"]["kernel_steps_per_s"] = result["kernel"]["kernel_steps_per_s"]
+        result["speed"]["target_speedup_vs_dlsim_ga"] = 20.0
+        result["speed"]["target_speedup_chunked_vs_dlsim"] = 100.0
+    if not args.skip_robust:
+        result["robust"] = robust_speed(backend, settings)
     print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:
