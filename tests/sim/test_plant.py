@@ -21,6 +21,7 @@ from flexlink_sim.sensors import (
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from rounding import U, fd_jacobian, gamma, propagated_bound
 from scipy.integrate import solve_ivp
 
 
@@ -150,17 +151,70 @@ def test_fem_rayleigh_beta_gives_two_percent_on_first_mode(link2: PlantParams) -
     assert zeta == pytest.approx(0.02, rel=0.02)
 
 
+def _step_rounding_bound(
+    plant: Plant, x_a: np.ndarray, x_b: np.ndarray, drives: np.ndarray
+) -> np.ndarray:
+    """Bound on |x_a[K] - x_b[K]|: one arm stepped K times by two evaluations of ``Plant.step``
+    that differ only in the summation order of their dot products (another batch row or size).
+
+    Per step, every dot product of n terms (``x @ W``: Phi x, the back-EMF current, theta; and
+    the hub rate at a stop) is within gamma(n) sum |x_i w_i| of exact in either evaluation; the
+    back-EMF current reaches the state through Gamma (compliance limit), theta through the stop's
+    position projection, the rate through its velocity projection; the few elementwise updates
+    of a component (+ d Gamma, the two projections, the limited drive) add at most 6 u |x[k+1]|
+    and 4 u |d| |Gamma|. Each step's difference is then carried to K by the matrices of the
+    branches taken (the step is piecewise affine; ``fd_jacobian``): ``propagated_bound``.
+    """
+    n = plant.n_states
+    W = np.abs(plant._W)
+    a_abs, w_emf, w_theta = W[:, :n], W[:, n], W[:, n + 1]
+    gam = np.abs(plant._Gamma)
+    pos, vel, rate = np.abs(plant._pos_proj), np.abs(plant._vel_proj), np.abs(plant._rate_row)
+    mag = np.abs(x_a) + np.abs(x_b)
+    now, nxt = mag[:-1], mag[1:]
+    d_max = np.abs(drives)[:, None] + 2.0 * plant._imax
+    local = gamma(n) * (
+        now @ a_abs
+        + np.outer(now @ w_emf, gam)
+        + np.outer(now @ w_theta, pos)
+        + np.outer((now @ a_abs + nxt) @ rate, vel)
+    ) + U * (6.0 * nxt + 4.0 * d_max * gam)
+    scale = np.abs(x_a).max(axis=0) + 1e-12
+    jacobians = [
+        fd_jacobian(lambda x, d=d: plant.step(x, np.array([d])), x_a[k][None, :], scale)
+        for k, d in enumerate(drives)
+    ]
+    return propagated_bound(local, jacobians)
+
+
 def test_batch_rows_are_independent_and_equal_to_single(link2: PlantParams) -> None:
+    """Rows 0 and 2 of a batch get the input of a single plant, row 1 another: rows 0 and 2
+    follow the single plant through a hard stop and the voltage compliance limit, and row 1
+    changes nothing in them. Not bit for bit: a batch row's matrix product may sum in another
+    order than a single arm's or another row's (the BLAS kernel depends on the CPU, the batch
+    size and the row's place in its block; an AMD EPYC gave 5e-14 between rows 0 and 2), so
+    they agree to the rounding bound of ``_step_rounding_bound``, ~1e-12 of the state here."""
     single = Plant(link2)
     triple = Plant(link2, batch=3)
     x1 = single.initial_state(0.1)
     x3 = triple.initial_state(np.array([0.1, -0.2, 0.1]))
-    for k in range(500):
-        d = 1.0 if k < 250 else -4.0
+    drives = np.where(np.arange(500) < 250, 1.0, -4.0)
+    traj1, traj3 = [x1[0]], [x3.copy()]
+    stopped = limited = False
+    for d in drives:
         x1 = single.step(x1, np.array([d]))
         x3 = triple.step(x3, np.array([d, 0.5, d]))
-    np.testing.assert_allclose(x3[0], x1[0], rtol=1e-12, atol=1e-13)
-    np.testing.assert_array_equal(x3[0], x3[2])
+        limited |= bool(triple.compliance_limited[0])
+        stopped |= bool(triple.truth(x3).limit_low[0])
+        traj1.append(x1[0])
+        traj3.append(x3.copy())
+    assert stopped and limited  # the nonlinear branches are part of the comparison
+    t1, t3 = np.array(traj1), np.array(traj3)
+    bound = _step_rounding_bound(single, t1, t3[:, 0], drives)
+    assert np.all(bound < 1e-8 * (np.abs(x1[0]) + 1e-6))  # tight enough to see any coupling
+    assert np.all(np.abs(x3[0] - x1[0]) <= bound), (np.abs(x3[0] - x1[0]), bound)
+    bound_rows = _step_rounding_bound(single, t3[:, 0], t3[:, 2], drives)
+    assert np.all(np.abs(x3[0] - x3[2]) <= bound_rows), (np.abs(x3[0] - x3[2]), bound_rows)
     assert triple.truth(x3).hub_angle_rad[1] != pytest.approx(x1[0, 0])
 
 

@@ -15,6 +15,7 @@ from flexlink_sim.sensors import encoder_counts
 from flexlink_tuning.batch import BatchBackend
 from flexlink_tuning.core import TuningError
 from flexlink_tuning.settings import EpisodeSettings
+from rounding import U, sum_order_rtol
 
 # thesis GA and BFO gains (section 4.3) and three that saturate or hit a stop
 GAINS = np.array(
@@ -27,6 +28,23 @@ GAINS = np.array(
     ]
 )
 EPISODE = EpisodeSettings(duration_s=1.0)
+
+
+def _chunking_rtol(episode: EpisodeSettings) -> float:
+    """How far one candidate's fitness may move with its chunk (batch size, row in the batch).
+
+    The controller, amplifier and fitness integrand are elementwise, so they give the same bits
+    on the same inputs in any row; the plant's matrix products do not (the BLAS kernel's order
+    depends on the batch size, the row and the CPU), but their ~1e-12 relative difference
+    (tests/sim/test_plant.py) reaches the loop only through the quantized encoder and ADC
+    readings, which it leaves alone unless a reading sits within it of a step (~3e-10 per
+    reading: res 1.5e-3 rad against 5e-13 rad). So the measured tip positions are the same and
+    only the score's sum over the T - 1 trapezoid segments differs: numpy sums a (T, 1) column
+    pairwise and a (T, B > 1) array row by row. Those are T - 1 non-negative terms (eq. 4.2
+    weights >= 0): ``sum_order_rtol``; the penalty's addition adds at most 2 u.
+    """
+    n = round(episode.duration_s / episode.dt_s)
+    return sum_order_rtol(n) + 2 * U
 
 
 def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
@@ -73,17 +91,21 @@ def test_fitness_matches_the_tick_by_tick_definition_for_any_chunking() -> None:
     assert np.all(np.isfinite(ref)) and len(set(ref.tolist())) == len(ref)
     for chunk in (1, 2, 5, 1000):
         got = backend(GAINS, chunk_size=chunk)
-        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0.0, err_msg=f"chunk {chunk}")
+        np.testing.assert_allclose(
+            got, ref, rtol=_chunking_rtol(EPISODE), atol=0.0, err_msg=f"chunk {chunk}"
+        )
     small = BatchBackend(EPISODE, chunk_size=3)
-    np.testing.assert_allclose(small(GAINS), ref, rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(small(GAINS), ref, rtol=_chunking_rtol(EPISODE), atol=0.0)
 
 
 def test_a_large_population_is_split_into_chunks_of_the_configured_size() -> None:
-    backend = BatchBackend(EpisodeSettings(duration_s=0.05), chunk_size=4)
+    episode = EpisodeSettings(duration_s=0.05)
+    backend = BatchBackend(episode, chunk_size=4)
     gains = np.tile(GAINS, (2, 1))  # 10 rows: chunks of 4, 4, 2
     f = backend(gains)
     assert f.shape == (10,)
-    np.testing.assert_array_equal(f[:5], f[5:])
+    # the same gains in other rows of other chunks: equal to the rounding of the chunking
+    np.testing.assert_allclose(f[:5], f[5:], rtol=_chunking_rtol(episode), atol=0.0)
 
 
 @pytest.mark.parametrize("bad", [0, -3, 2.5, True])
