@@ -74,6 +74,17 @@ ROOT = Path(__file__).resolve().parents[1]
 LATE_S = 500e-6
 RELAY_ROLES = ("plant", "controller", "amplifier")
 RELAY_TOPICS = ("relay_a", "relay_b", "relay_c")  # published by the role of the same index
+TICK_TOPICS = tuple(  # one message per tick each
+    f"/flexlink/{t}"
+    for t in (
+        "encoder",
+        "strain_gauge",
+        "joint_states",
+        "ground_truth",
+        "motor_voltage",
+        "motor_drive",
+    )
+)
 RELAY_STOP = 2**64 - 1  # the tick (uint64) of the plant's final "stop" message
 RELAY_RESEND_S = 0.02
 RELAY_LINGER_S = 0.2  # a role forwards stop messages this long before it exits
@@ -432,6 +443,7 @@ def graph_run(
             wall = time.perf_counter() - t0
             cpu1 = _cpu(pids)
             bridged = watcher.messages if watcher is not None else None
+            per_topic = dict(watcher.per_topic) if watcher is not None else {}
             if watcher is not None:
                 watcher.close()
         finally:
@@ -457,6 +469,19 @@ def graph_run(
         "cpu_pct_per_process": cpu,
         "cpu_pct_total": float(sum(cpu.values())),
         **({"bridge_messages_to_client": bridged} if bridge else {}),
+        # best effort: the share of the episode's ticks that reached the WebSocket client, per
+        # per-tick topic (the tests check what arrives is right and in order; this is the rate)
+        **(
+            {
+                "bridge_delivered_fraction": {
+                    t: round(c / result.ticks, 4)
+                    for t, c in sorted(per_topic.items())
+                    if result.ticks and t in TICK_TOPICS
+                }
+            }
+            if bridge
+            else {}
+        ),
     }
 
 

@@ -3,12 +3,15 @@
 A WebSocket client subscribes ``ground_truth``, ``encoder`` and ``motor_voltage`` through the
 bridge while :class:`flexlink_bringup.episode.EpisodeClient` runs a step; the CDR the client gets,
 decoded with the advertised ``ros2msg`` schema, must equal what the plant published (as the
-episode client received it over ROS), tick by tick.
+episode client received it over ROS), tick by tick, and arrive in order (a resent tick
+byte-identical). The path is best effort, so losses are counted and printed, not bounded: the
+delivered fraction is a rate (bench/graph.py).
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import subprocess
 import sys
@@ -20,7 +23,7 @@ import pytest
 import websockets
 from flexlink_bringup.episode import EpisodeClient, EpisodeResult, init_context, make_executor
 from mcap_ros2._dynamic import generate_dynamic
-from view_support import NS, SUBPROTOCOLS, FoxgloveClient
+from view_support import NS, SUBPROTOCOLS, FoxgloveClient, check_arrivals
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
@@ -114,16 +117,20 @@ def test_bridge_forwards_a_lockstep_episode_unchanged(
 
     topics = [f"{NS}/{t}" for t in WATCHED]
     decoded: dict[str, dict[int, Any]] = {t: {} for t in topics}
+    arrived: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics}  # in arrival order
     for sub_id, _log_time, payload in client.messages:
         channel = client.channel_of(topics[sub_id])
         assert channel is not None and channel["schemaEncoding"] == "ros2msg"
         decode = generate_dynamic(channel["schemaName"], channel["schema"])[channel["schemaName"]]
         msg = decode(payload)
         decoded[topics[sub_id]][int(msg.tick)] = msg
-    truth = decoded[f"{NS}/ground_truth"]
-    for topic, msgs in decoded.items():
-        # best effort on a shared machine: a few losses are allowed, a wrong value never
-        assert len(msgs) >= 0.9 * n, f"{topic}: {len(msgs)} of {n} ticks through the bridge"
+        arrived[topics[sub_id]].append((int(msg.tick), payload))
+    # Best effort end to end (the bridge's subscriptions and its per-client buffer drop rather
+    # than hold up the graph): what arrives must be what was published, in order, and the
+    # losses are counted here; how much arrives on a loaded machine is a rate, measured by
+    # bench/graph.py (multi_process_bridge: bridge_delivered_fraction), not asserted.
+    counts = {topic: check_arrivals(topic, a, n) for topic, a in arrived.items()}
+    print(f"bridge: of {n} ticks per topic (lost, repeats received): {counts}")
     reference = {
         int(t): (h, p, y)
         for t, h, p, y in zip(
@@ -131,11 +138,17 @@ def test_bridge_forwards_a_lockstep_episode_unchanged(
             strict=True,
         )
     }  # fmt: skip
+    truth = decoded[f"{NS}/ground_truth"]
     common = sorted(set(reference) & set(truth))
-    assert len(common) >= 0.8 * n
-    for tick in common:
+    assert common, "no tick reached both the episode client and the bridge's client"
+    for tick in common:  # the same float64 values, bit for bit (CDR copies them)
         msg = truth[tick]
         assert (msg.hub_angle_rad, msg.tip_position_m, msg.tip_deflection_m) == reference[tick]
-    # The hub moved towards the setpoint and the encoder saw it: real physics went through.
-    assert max(m.angle_rad for m in decoded[f"{NS}/encoder"].values()) > 0.1
+    # The encoder readings are the ground truth's hub angle, quantized: within one count.
+    for tick, enc in decoded[f"{NS}/encoder"].items():
+        if tick in truth:
+            count = 2.0 * math.pi / enc.counts_per_rev
+            assert abs(enc.angle_rad - truth[tick].hub_angle_rad) <= count * (1 + 1e-9), tick
+    # The hub moved towards the setpoint and the controller drove it: real physics went through.
+    assert max(result.hub_angle_rad) > 0.1
     assert any(m.voltage_v != 0.0 for m in decoded[f"{NS}/motor_voltage"].values())

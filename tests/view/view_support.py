@@ -106,6 +106,29 @@ class FoxgloveClient:
         await self.ws.send(json.dumps(op))
 
 
+def check_arrivals(topic: str, arrivals: list[tuple[int, bytes]], n_ticks: int) -> tuple[int, int]:
+    """What a best-effort path must keep: order and content, not every message.
+
+    ``arrivals`` are one topic's (tick, CDR payload) in the order the client got them. New ticks
+    must come in increasing order and within 0..n_ticks-1; a tick that comes again (the lockstep
+    plant republishes unanswered ticks: identical messages, docs/plant-interface.md) must be
+    byte-identical to its first arrival. Returns (ticks lost, repeats received).
+    """
+    first: dict[int, bytes] = {}
+    newest = -1
+    repeats = 0
+    for tick, payload in arrivals:
+        assert 0 <= tick < n_ticks, f"{topic}: tick {tick} outside the episode's 0..{n_ticks - 1}"
+        if tick in first:
+            assert payload == first[tick], f"{topic}: tick {tick} came again, changed"
+            repeats += 1
+            continue
+        assert tick > newest, f"{topic}: tick {tick} came after tick {newest}"
+        first[tick], newest = payload, tick
+    assert first, f"{topic}: nothing came through the bridge"
+    return n_ticks - len(first), repeats
+
+
 def python_exe() -> str:
     return sys.executable
 
