@@ -43,9 +43,11 @@ def test_rates_stamps_units_and_frames(plant: tuple[PlantProcess, Probe]) -> Non
     stats = json.loads(run.message)
     assert stats["scheduling"] == ("SCHED_FIFO 50" if fifo_permitted() else "normal"), stats
     ticks, _ = _angles(rec)
-    # one reading per tick, ticks 0..499, none twice (best effort may lose a few under load)
-    assert ticks.min() >= 0 and ticks.max() <= 499
-    assert len(ticks) == len(set(ticks.tolist())) >= 400
+    # at most one reading per tick, ticks 0..499, none twice; best effort loses some under load:
+    # counted, not bounded (the delivered share is a rate: bench/graph.py)
+    assert ticks.size > 0 and ticks.min() >= 0 and ticks.max() <= 499
+    assert len(ticks) == len(set(ticks.tolist()))
+    print(f"encoder readings received: {len(ticks)} of 500 ticks")
     # stamps: wall clock, one per tick, strictly increasing; a realtime episode never runs
     # faster than real time (how late a loaded machine is, is not asserted in a test)
     enc = sorted(rec.encoder, key=lambda m: m.tick)

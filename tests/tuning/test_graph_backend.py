@@ -27,6 +27,7 @@ from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rounding import U, sum_order_rtol
 
 from flexlink_msgs.msg import TuningProgress
 
@@ -65,7 +66,15 @@ def test_graph_and_batch_give_the_same_fitness(graph: None) -> None:
     batch = BatchBackend(EPISODE, FITNESS)
     rec = batch.simulate(gains)
     f_batch = batch.score(rec)
-    np.testing.assert_allclose(f_graph, f_batch, rtol=1e-12, atol=1e-15)
+    # The graph's plant steps one arm (B = 1), the batch three: their matrix products may sum
+    # in other orders, ~1e-12 of the state apart over an episode (tests/sim/test_plant.py). That
+    # reaches the loop only through the quantized encoder and ADC readings, which it leaves
+    # alone unless a reading sits within it of a step (~3e-10 per reading, ~1e-6 per run: this
+    # test would then fail on the encoder line). So the measured tip positions are equal and
+    # the fitness differs at most by the order of the score's sum over T ticks (pairwise for
+    # B = 1, row by row for B = 3) of non-negative terms: rtol 2 gamma_T (+ 2u, the penalty).
+    rtol = sum_order_rtol(round(EPISODE.duration_s / EPISODE.dt_s)) + 2 * U
+    np.testing.assert_allclose(f_graph, f_batch, rtol=rtol, atol=0.0)
     # sample for sample: what the graph measured is what the offline simulator measured
     np.testing.assert_array_equal(episode.encoder_angle_rad, rec.encoder_angle_rad[:, 0])
     np.testing.assert_allclose(

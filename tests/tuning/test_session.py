@@ -22,6 +22,7 @@ from flexlink_tuning.settings import (
     load_tuning_settings,
     tuning_settings_path,
 )
+from rounding import sum_order_rtol
 
 ROOT = Path(__file__).resolve().parents[2]
 X_STAR = np.array([12.0, 3.3, 7.0])
@@ -29,6 +30,12 @@ X_STAR = np.array([12.0, 3.3, 7.0])
 
 def sphere(x: np.ndarray) -> np.ndarray:
     return np.sum(((x - X_STAR) / [20.0, 5.0, 20.0]) ** 2, axis=1)
+
+
+# Chunks of other sizes, evaluated in other processes: each row's 3-term sum of non-negative
+# terms, in whatever order numpy and the CPU give it, is within 2 gamma_2 of any other order
+# (the order checks below need no more: swapped rows differ by far more).
+SPHERE_RTOL = sum_order_rtol(3)
 
 
 def test_config_file_matches_the_schema_and_thesis_defaults() -> None:
@@ -65,10 +72,10 @@ def test_pool_evaluator_keeps_order_across_executors() -> None:
     x = np.random.default_rng(0).uniform(0, 5, size=(13, 3))
     ref = sphere(x)
     ev = PoolEvaluator(sphere, InlineExecutor(), chunks=4)
-    np.testing.assert_array_equal(ev(x), ref)
+    np.testing.assert_allclose(ev(x), ref, rtol=SPHERE_RTOL)
     ex, chunks, close = make_executor("process", workers=2)
     try:
-        np.testing.assert_array_equal(PoolEvaluator(sphere, ex, chunks)(x), ref)
+        np.testing.assert_allclose(PoolEvaluator(sphere, ex, chunks)(x), ref, rtol=SPHERE_RTOL)
     finally:
         close()
     with pytest.raises(TuningError, match="scheduler"):
@@ -152,6 +159,7 @@ def test_dask_executor_gives_the_same_numbers() -> None:
     ) as cluster:
         ex, chunks, close = make_executor("dask", workers=3, scheduler=cluster.scheduler_address)
         try:
-            np.testing.assert_array_equal(PoolEvaluator(sphere, ex, chunks)(x), sphere(x))
+            got = PoolEvaluator(sphere, ex, chunks)(x)
+            np.testing.assert_allclose(got, sphere(x), rtol=SPHERE_RTOL)
         finally:
             close()
