@@ -5,7 +5,8 @@ project's checking tool into ``$HOME/.cache/flexlink-ros2cli``, or ``FLEXLINK_RO
 this test builds the workspace into its own build/install base with that venv's colcon and
 drives it with ``ros2 pkg``, ``ros2 interface``, ``ros2 launch``, ``ros2 topic`` and
 ``ros2 param``, exactly as on a full ROS install. Without that venv it is skipped: a user's
-clone does not need it.
+clone does not need it. ``.ci/run`` builds it (``../shared/tools/ros2cli/setup.sh``) and sets
+``FLEXLINK_REQUIRE_ROS2CLI=1``: then a missing venv fails instead of skipping.
 """
 
 from __future__ import annotations
@@ -23,20 +24,31 @@ VERIFY_ROOT = Path(
     os.environ.get("FLEXLINK_ROS2CLI_ROOT", Path.home() / ".cache" / "flexlink-ros2cli")
 )
 
+REQUIRED = os.environ.get("FLEXLINK_REQUIRE_ROS2CLI") == "1"
+
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.skipif(
-        not (VERIFY_ROOT / "env.sh").exists(),
+        not REQUIRED and not (VERIFY_ROOT / "env.sh").exists(),
         reason=f"no ros2cli venv at {VERIFY_ROOT} (optional; see docs/graph.md)",
     ),
 ]
 
+
+def test_the_ros2cli_venv_is_there() -> None:
+    """Under CI (FLEXLINK_REQUIRE_ROS2CLI=1) the tool venv must exist; else this is skipped."""
+    assert (VERIFY_ROOT / "env.sh").exists(), f"no ros2cli venv at {VERIFY_ROOT}"
+
+
 SCRIPT = r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
-# What rosdep would install on a full ROS install (package.xml exec_depends python3-scipy, ...).
+# What rosdep would install on a full ROS install (package.xml exec_depends python3-scipy, ...),
+# at the versions of the project's lock.
 python -c "import scipy, yaml, psutil" 2>/dev/null || \
-  pip install -q --disable-pip-version-check scipy pyyaml psutil 2>&1 \
+  pip install -q --disable-pip-version-check \
+  $(sed -n 's/^\(scipy\|pyyaml\|psutil\)==\([^ ]*\).*/\1==\2/p' "$REPO/requirements/lock.txt") \
+  2>&1 \
   | grep -v '^WARNING: Location' || true
 cd "$REPO"
 colcon_build --base-paths src --build-base "$WORK/build" --install-base "$WORK/install" \
@@ -60,14 +72,23 @@ tr '\0' '\n' < "/proc/$PLANT/environ" | grep '^FASTRTPS_DEFAULT_PROFILES_FILE='
 echo "== episode"
 timeout 60 ros2 service call /flexlink/plant/reset_episode flexlink_msgs/srv/ResetEpisode \
   "{initial_hub_angle_rad: 0.0, setpoint_rad: 0.5, duration_s: 3.0}"
-timeout 60 ros2 service call /flexlink/plant/run_episode flexlink_msgs/srv/RunEpisode \
+# the echo subscribes before the episode starts (a loaded machine starts a ros2 command slowly)
+subs() { ros2 topic info /flexlink/encoder 2>/dev/null | sed -n 's/^Subscription count: //p' \
+  || true; }
+BASE=$(subs)
+timeout 300 ros2 topic echo --once /flexlink/encoder flexlink_msgs/msg/EncoderReading \
+  > "$WORK/echo.log" 2>&1 &
+ECHO=$!
+for _ in $(seq 120); do [[ $(subs) -gt ${BASE:-0} ]] && break; sleep 0.5; done
+timeout 300 ros2 service call /flexlink/plant/run_episode flexlink_msgs/srv/RunEpisode \
   "{duration_s: 3.0}" > "$WORK/run_episode.log" 2>&1 &
-echo "== echo"; timeout 20 ros2 topic echo --once /flexlink/encoder flexlink_msgs/msg/EncoderReading
-wait $!; cat "$WORK/run_episode.log"
-for _ in $(seq 20); do timeout 20 ros2 param get /flexlink/controller kp && break; sleep 0.5; done
-echo "== param set out of range"; timeout 20 ros2 param set /flexlink/controller kp 1000.0 || true
-echo "== param set in range"; timeout 20 ros2 param set /flexlink/controller kp 12.5
-timeout 20 ros2 param get /flexlink/controller kp
+RUN=$!
+echo "== echo"; wait $ECHO; cat "$WORK/echo.log"
+wait $RUN; cat "$WORK/run_episode.log"
+for _ in $(seq 20); do timeout 60 ros2 param get /flexlink/controller kp && break; sleep 0.5; done
+echo "== param set out of range"; timeout 60 ros2 param set /flexlink/controller kp 1000.0 || true
+echo "== param set in range"; timeout 60 ros2 param set /flexlink/controller kp 12.5
+timeout 60 ros2 param get /flexlink/controller kp
 kill -INT -- -$LAUNCH
 for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
 kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
@@ -77,6 +98,10 @@ echo "== done"
 """
 
 
+# A hang guard, not a speed check: the script colcon-builds the whole workspace (flexlink_msgs'
+# C/C++ type support) before it starts anything, ~1 min on an idle 2-core machine, 6-8 min when
+# six other test runs share it.
+@pytest.mark.timeout(1200)
 def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     env = {
         "HOME": str(Path.home()),
@@ -93,7 +118,7 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
             env=env,
             capture_output=True,
             text=True,
-            timeout=280,
+            timeout=1080,
             check=False,
         )
     finally:  # the launch runs in its own session: never leave it behind, whatever happened
