@@ -35,3 +35,13 @@ python3-foxglove-sdk-pip:
   ubuntu:
     pip:
       packages: [foxglove-sdk]
+python3-numba:
+  debian: [python3-numba]
+  ubuntu: [python3-numba]
+python3-control-pip:
+  debian:
+    pip:
+      packages: [control]
+  ubuntu:
+    pip:
+      packages: [control]

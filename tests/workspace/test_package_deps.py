@@ -42,6 +42,8 @@ MODULE_KEYS = {
     "mcap": "python3-mcap-pip",
     "mcap_ros2": "python3-mcap-ros2-support-pip",
     "foxglove": "python3-foxglove-sdk-pip",
+    "numba": "python3-numba",
+    "control": "python3-control-pip",
 }
 #: Keys of the default rosdep sources (rosdistro rosdep/python.yaml) that every ROS install has.
 UPSTREAM_KEYS = {"python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib"}
