@@ -6,7 +6,7 @@ PYTEST_ARGS ?=
 RUNS_DIR ?= runs
 UPGRADE ?=
 
-.PHONY: all setup lock run test bench lint clean
+.PHONY: all setup lock run test bench lint docs-tables clean
 
 all: test
 
@@ -32,6 +32,11 @@ test: setup
 
 bench: setup
 	@$(ENV) && for b in bench/*.py; do echo "== $$b"; python "$$b"; done
+
+## Regenerate the stability tables of docs/model.md and docs/control.md with flexlink analyze
+## (scripts/stability_tables.py; a few minutes).
+docs-tables: setup
+	@$(ENV) && python scripts/stability_tables.py
 
 lint: setup
 	@$(ENV) && ruff check . && ruff format --check . && mypy

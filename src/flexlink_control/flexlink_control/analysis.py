@@ -120,6 +120,7 @@ def closed_loop(
     amplifier: Amplifier,
     *,
     zero_delay: bool = False,
+    true_tip: bool = False,
     index: int = 0,
 ) -> ClosedLoop:
     """Compose the linear closed loop of arm ``index`` from the objects the episode steps.
@@ -134,6 +135,9 @@ def closed_loop(
         Its :attr:`~Amplifier.gain`; mode must match the plant's drive.
     zero_delay : bool
         Leave out the one-tick command delay.
+    true_tip : bool
+        Feed the law the true tip deflection y(L) instead of the strain-gauge reading (a
+        what-if no graph runs: the old docs/model.md table analysed this loop).
     index : int
         Batch row of the controller whose gains are analysed.
 
@@ -152,7 +156,9 @@ def closed_loop(
         )
     lin: LinearController = controller.linear_model(index)
     Phi, Gam = plant.discrete.Phi, plant.discrete.Gamma
-    R = plant.reading_rows  # (n, 2): encoder angle, strain-gauge deflection
+    R = plant.reading_rows.copy()  # (n, 2): encoder angle, strain-gauge deflection
+    if true_tip:
+        R[:, 1] = plant.model.tip_deflection_row
     g = amplifier.gain
     n, nc = plant.n_states, lin.n_states
     nd = 0 if zero_delay else 1
