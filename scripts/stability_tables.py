@@ -22,7 +22,7 @@ from typing import Any
 from flexlink_bringup.commands.analyze import analyze_gains, controller_parameters
 from flexlink_bringup.commands.design import gains_file_text
 from flexlink_bringup.graph import config_path, params_for
-from flexlink_control.analysis import analyze_loop, closed_loop
+from flexlink_control.analysis import LoopAnalysis, analyze_loop, closed_loop
 from flexlink_control.design import design_lqr
 from flexlink_control.law import make_controller
 from flexlink_sim.amplifier import Amplifier
@@ -76,8 +76,8 @@ def _what_if(
     true_tip: bool = False,
     zeta: float | None = None,
     rate_hz: float | None = None,
-) -> float:
-    """Spectral radius of the loop of ``gains`` on ``preset`` with one thing changed."""
+) -> LoopAnalysis:
+    """Analysis of the loop of ``gains`` on ``preset`` with one thing changed."""
     files = [config_path("graph.yaml"), gains]
     plant_p = params_for(files, "plant")
     values = controller_parameters(files)
@@ -91,7 +91,7 @@ def _what_if(
     ctrl = make_controller(values, dt_s=dt, length_m=params.link.length_m)
     amp = Amplifier(params.amplifier, "current", 1, dt)
     loop = closed_loop(plant, ctrl, amp, zero_delay=zero_delay, true_tip=true_tip)
-    return analyze_loop(loop).spectral_radius
+    return analyze_loop(loop)
 
 
 def _f(v: Any, spec: str) -> str:
@@ -129,8 +129,9 @@ def model_table(tmp: Path) -> str:
                 f"| {preset} | {label} | {d['spectral_radius']:.4f} | "
                 f"{'stable' if d['stable'] else '**unstable**'} | {_mode(d['least_damped'])} | "
                 f"{_f(d['gain_margin_db'], '.1f')} | {_f(d['phase_margin_deg'], '.1f')} | "
-                f"{_what_if(path, preset, zero_delay=True):.4f} | "
-                f"{_what_if(path, preset, true_tip=True):.4f} | {d['fitness']:.3e} | "
+                f"{_what_if(path, preset, zero_delay=True).spectral_radius:.4f} | "
+                f"{_what_if(path, preset, true_tip=True).spectral_radius:.4f} | "
+                f"{d['fitness']:.3e} | "
                 f"{_unsafe(d)} |"
             )
     return "\n".join(rows)
@@ -154,14 +155,17 @@ def depends_table(tmp: Path) -> str:
         ("500 Hz loop (delay 2 ms)", {"rate_hz": 500.0}),
         ("2 kHz loop (delay 0.5 ms)", {"rate_hz": 2000.0}),
         ("5 kHz loop (delay 0.2 ms)", {"rate_hz": 5000.0}),
+        ("10 kHz loop (delay 0.1 ms)", {"rate_hz": 10000.0}),
     ]
-    head = "| spectral radius | " + " | ".join(c[0] for c in cases) + " |"
+    head = "| spectral radius (frequency of its mode) | " + " | ".join(c[0] for c in cases) + " |"
     rows = [head, "|---|" + "---|" * len(cases)]
     for label, kw in variants:
         cells = []
         for _, preset, path in cases:
-            rho = _what_if(path, preset, **kw)
-            cells.append(f"{rho:.4f}" if rho < 1 else f"**{rho:.4f}**")
+            res = _what_if(path, preset, **kw)
+            rho = res.spectral_radius
+            cell = f"{rho:.4f}" if rho < 1 else f"**{rho:.4f}**"
+            cells.append(f"{cell} ({res.slowest.freq_hz:.0f} Hz)")
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
