@@ -85,7 +85,7 @@ def test_an_angle_beyond_the_limit_switches_is_refused_before_start_up(
 def test_the_schema_check_knows_wildcards_ros_parameters_and_every_node() -> None:
     schemas = node_schemas()
     assert {"plant", "amplifier", "controller", "recorder"} <= set(schemas)
-    ok = {
+    ok: dict[str, dict[str, object]] = {
         "/**": {"use_sim_time": True, "sample_rate_hz": 1000.0},
         "/flexlink/controller": {"kp": 1.0, "qos_overrides./x.reliability": "reliable"},
         "flexlink/amplifier": {"watchdog_timeout_s": 0.01},

@@ -30,15 +30,18 @@ pytestmark = pytest.mark.graph
 #: Runs at random instants (the issue asks for 20).
 RUNS = 20
 
-#: A run of this test's ``flexlink up`` without a signal takes about this long here [s]: the
-#: instants are drawn from [0, RUN_S].
-RUN_S = 7.0
+#: Instants are drawn from [start_s, run_s]: run_s is the wall time of one run without a
+#: signal, measured first (start-up alone took 3-10 s here, depending on the machine's load);
+#: before start_s (twice a bare `python -c pass`) the Python interpreter itself may still be
+#: starting, before flexlink's first line runs: a signal there gets Python's own handling
+#: (SIGTERM ends the process at once, 143 in the shell; SIGINT may print Python's
+#: KeyboardInterrupt traceback).
 
 
 def _up_argv(*extra: str) -> list[str]:
     return [
         sys.executable, "-m", "flexlink_bringup.cli", "up", "--mode", "realtime",
-        "--duration", "2", "--no-record", "--discovery-wait", "0.5",
+        "--duration", "1", "--no-record", "--discovery-wait", "0.5",
         "--max-late-fraction", "1", "--max-saturation", "10", *extra,
     ]  # fmt: skip
 
@@ -52,6 +55,11 @@ def _alive(pids: list[int]) -> list[int]:
         except psutil.NoSuchProcess:
             continue
     return out
+
+
+def _before_flexlink(out: str) -> bool:
+    """Whether a signal hit the interpreter's own start-up, before flexlink's first line ran."""
+    return "init_import_site" in out or ("Traceback" in out and "flexlink" not in out)
 
 
 def _one_run(tmp_path: Path, delay_s: float, sig: int) -> tuple[str, float, int, str]:
@@ -85,18 +93,33 @@ def _one_run(tmp_path: Path, delay_s: float, sig: int) -> tuple[str, float, int,
     return "signalled", took, proc.returncode, out
 
 
+@pytest.mark.timeout(1800)  # 20 runs of flexlink up; ~2 min on a quiet machine, 10+ min loaded
 def test_a_signal_at_a_random_instant_ends_flexlink_up_cleanly_within_2_s(tmp_path: Path) -> None:
     seed = int(os.environ.get("FLEXLINK_SIGNAL_SEED", "21"))
     rng = random.Random(seed)
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, "-c", "pass"], check=True)
+    start_s = max(0.2, 2 * (time.monotonic() - t0))
+    t0 = time.monotonic()
+    calibration = subprocess.run(
+        _up_argv(), cwd=tmp_path, capture_output=True, text=True, timeout=300, check=False
+    )
+    run_s = time.monotonic() - t0
+    assert calibration.returncode in (0, 1), calibration.stdout + calibration.stderr
     runs: list[tuple[float, str, float, int]] = []
     failures: list[str] = []
+    early: list[float] = []  # instants that fell into the interpreter's own start-up
     for k in range(RUNS):
         sig = signal.SIGINT if k % 2 == 0 else signal.SIGTERM
-        delay = rng.uniform(0.0, RUN_S)
+        delay = rng.uniform(start_s, run_s)
         phase, took, code, out = _one_run(tmp_path, delay, sig)
-        while phase != "signalled":  # the run was faster than the instant: draw an earlier one
-            assert code == 0, out
-            delay *= 0.6
+        while phase != "signalled" or _before_flexlink(out):
+            if phase != "signalled":  # the run was faster than the instant: an earlier one
+                assert code in (0, 1), out  # 1: a fault of the episode (a loaded machine)
+                delay = start_s + (delay - start_s) * 0.6
+            else:  # the interpreter was still starting (site, runpy): Python's, a later one
+                early.append(delay)
+                delay += 0.5
             phase, took, code, out = _one_run(tmp_path, delay, sig)
         runs.append((delay, signal.Signals(sig).name, took, code))
         want = 130 if sig == signal.SIGINT else 143
@@ -113,7 +136,12 @@ def test_a_signal_at_a_random_instant_ends_flexlink_up_cleanly_within_2_s(tmp_pa
                 + out[-3000:]
             )
     summary = ", ".join(f"{d:.2f}s {s} -> {c} in {t:.2f}s" for d, s, t, c in runs)
-    assert not failures, f"seed {seed}: " + "\n".join(failures) + f"\nall runs: {summary}"
+    print(f"start_s {start_s:.2f}, run_s {run_s:.2f}, in Python's start-up: {early}; {summary}")
+    assert not failures, (
+        f"seed {seed}, start_s {start_s:.2f}, run_s {run_s:.2f}: "
+        + "\n".join(failures)
+        + f"\nall runs: {summary}"
+    )
 
 
 def test_a_background_job_of_a_script_stops_on_sigint(tmp_path: Path) -> None:

@@ -58,10 +58,14 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
         # the other graph's amplifier and controller, on the same topics
         args = ros_args(graph.files)
         specs = [
-            ProcessSpec(f"{name}_b", *EXECUTABLES[name],
-                        (*args, "-r", f"__node:={name}_b", "-p", "graph_id:=22"))
+            ProcessSpec(
+                f"{name}_b",
+                EXECUTABLES[name][0],
+                EXECUTABLES[name][1],
+                (*args, "-r", f"__node:={name}_b", "-p", "graph_id:=22"),
+            )
             for name in ("amplifier", "controller")
-        ]  # fmt: skip
+        ]
         out = (tmp_path / "intruders.log").open("ab")
         intruders = Launcher(specs, stdout=out, stderr=out)
         intruders.start()

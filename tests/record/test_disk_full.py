@@ -53,7 +53,7 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
 def _fill(bag: BagWriter) -> int:
     """Write 1 kB messages until the disk is full; return how many went in."""
     cid = bag.add_topic("/flexlink/blob", "std_msgs/msg/String")
-    payload = os.urandom(1000)  # incompressible
+    payload = os.urandom(1000)  # (the same in every message: zstd compresses across them)
     n = 0
     with pytest.raises(BagWriteError, match="No space left on device"):
         for n in range(100_000):
@@ -69,7 +69,8 @@ def test_a_writer_on_a_full_disk_finalizes_with_its_reserve(small_disk: Path) ->
     assert bag.write_error is not None and not bag.reserve_path.exists()
     bag.close()  # no exception: the freed reserve holds the rest and the summary
     info = bag_info(path)
-    assert 0 < info.message_count <= written
+    # the message whose chunk could not be written first is in it too (it was in the chunk)
+    assert 0 < info.message_count <= written + 1
     assert (path / "metadata.yaml").exists() and not (path / ".reserve").exists()
 
 

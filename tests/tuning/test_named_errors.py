@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from flexlink_sim.params import PresetError, load_preset
@@ -47,7 +48,7 @@ def test_a_preset_that_is_a_directory_is_called_one(tmp_path: Path) -> None:
 
 
 def test_a_refused_resume_names_only_the_settings_that_differ(tmp_path: Path) -> None:
-    settings = {
+    settings: dict[str, Any] = {
         "method": "ga",
         "seed": 0,
         "ga": {"population": 50, "generations": 100, "crossover": 0.8},

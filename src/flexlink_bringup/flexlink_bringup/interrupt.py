@@ -66,16 +66,17 @@ class Interrupt:
 
     def __init__(self, log: Callable[[str], None] | None = None) -> None:
         self.signum: int | None = None
+        #: Gets one line when a signal arrives (may be set later).
+        self.log: Callable[[str], None] = log or (lambda line: None)
         #: Raise :class:`Interrupted` from the handler itself (set once only Python code runs,
         #: no rclpy executor).
         self.raising = False
         self.on_force: list[Callable[[], Any]] = []
-        self._log = log or (lambda line: None)
         self._previous: dict[int, Any] = {}
 
     # -- context manager -------------------------------------------------------------------
     def __enter__(self) -> Interrupt:
-        if threading.current_thread() is threading.main_thread():
+        if threading.current_thread() is threading.main_thread() and not self._previous:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._handle)
         return self
@@ -104,7 +105,7 @@ class Interrupt:
     def _handle(self, signum: int, _frame: FrameType | None) -> None:
         if self.signum is None:
             self.signum = signum
-            self._log(f"{signal.Signals(signum).name}: stopping (again to force)")
+            self.log(f"{signal.Signals(signum).name}: stopping (again to force)")
             if self.raising:
                 raise Interrupted(signum)
             return
@@ -113,7 +114,7 @@ class Interrupt:
     def force(self) -> None:
         """Run the ``on_force`` callbacks and end the process now (second signal)."""
         code = exit_code(self.signum if self.signum is not None else signal.SIGINT)
-        self._log("second signal: forced exit")
+        self.log("second signal: forced exit")
         for callback in self.on_force:
             try:
                 callback()

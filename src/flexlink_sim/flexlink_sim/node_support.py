@@ -49,6 +49,7 @@ __all__ = [
     "SENSOR_QOS",
     "NodeRuntime",
     "ParamSpec",
+    "StopFlag",
     "declare_parameters",
     "diagnostic_status",
     "fifo_permitted",
@@ -310,8 +311,21 @@ def _make_executor(kind: str) -> Executor:
     return EventsExecutor()
 
 
+class StopFlag(threading.Event):
+    """The flag SIGINT/SIGTERM set (:func:`ros_session`).
+
+    While :attr:`raising` is true (a node process building its nodes: loading presets, building
+    the model, which takes seconds on a loaded machine) the signal also raises
+    ``KeyboardInterrupt``, so that the process stops at once instead of after its start-up.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.raising = False
+
+
 @contextmanager
-def ros_session(args: Sequence[str] | None = None) -> Iterator[threading.Event]:
+def ros_session(args: Sequence[str] | None = None) -> Iterator[StopFlag]:
     """``rclpy.init`` with SIGINT/SIGTERM turned into a flag; shut down and restore on exit.
 
     Yields the flag (a :class:`threading.Event`) that a spin loop checks, so that every node
@@ -322,10 +336,12 @@ def ros_session(args: Sequence[str] | None = None) -> Iterator[threading.Event]:
         args=list(args) if args is not None else None,
         signal_handler_options=SignalHandlerOptions.NO,
     )
-    stop = threading.Event()
+    stop = StopFlag()
 
     def _request_stop(signum: int, _frame: object) -> None:
         stop.set()
+        if stop.raising:  # building the nodes: no spin loop checks the flag yet
+            raise KeyboardInterrupt
 
     previous = {s: signal.signal(s, _request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -365,7 +381,7 @@ def run_nodes(
 
 def _run(
     factories: Sequence[Callable[[], Node]],
-    stop: threading.Event,
+    stop: StopFlag,
     spin_period_s: float,
     on_spin: Callable[[], None] | None,
     executor_kind: str | None,
@@ -377,6 +393,7 @@ def _run(
     side_nodes: list[Node] = []
     code = 0
     try:
+        stop.raising = True  # a signal while the nodes are built stops at once
         for factory in factories:
             node = factory()
             nodes.append(node)
@@ -389,6 +406,7 @@ def _run(
             bind = getattr(node, "bind_runtime", None)
             if bind is not None:
                 bind(runtime)
+        stop.raising = False  # from here the spin loop checks the flag
         period = spin_period_s / 2 if side_nodes else spin_period_s
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=period)
@@ -399,11 +417,17 @@ def _run(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:
-        # bad parameters at start-up (our checks, or rclpy's range check of a -p/params-file
-        # value): one line that names the value, no traceback
-        print(f"error: {exc}", file=sys.stderr)
-        code = 2
+        if not stop.is_set():  # (after a signal: a consequence of the interrupted start-up)
+            # bad parameters at start-up (our checks, or rclpy's range check of a -p/params-file
+            # value): one line that names the value, no traceback
+            print(f"error: {exc}", file=sys.stderr)
+            code = 2
+    except Exception:
+        if not stop.is_set():
+            raise
+        # a signal interrupted the start-up inside rclpy (it re-raises it as another error)
     finally:
+        stop.raising = False
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()

@@ -171,9 +171,6 @@ def _scenario(args: argparse.Namespace) -> str:
 #: Processes of the graph whose exit does not end an episode (it is one of its faults).
 _OPTIONAL = ("recorder", "foxglove_bridge")
 
-#: Set when a clean-up thread was left behind (bounded): main ends the process with os._exit.
-_STUCK: list[str] = []
-
 
 def _check_flags(args: argparse.Namespace) -> None:
     """Raise ValueError naming the first bad flag value."""
@@ -232,20 +229,24 @@ def main(args: argparse.Namespace) -> int:
     given = params_files(opts, None)
     check_params_files(given)
     _check_angles(args, given)
-    with Interrupt(log=_log) as interrupt:
+    # the flag of cli.main (installed from its first line), or our own
+    interrupt: Interrupt = getattr(args, "_interrupt", None) or Interrupt()
+    interrupt.log = _log
+    interrupt.raising = True  # pure Python until _up starts rclpy
+    with interrupt:
         try:
+            interrupt.check()
             code = _up(args, opts, scenario, interrupt)
         except Interrupted as exc:
             _log(f"{signal.Signals(exc.signum).name}: graph stopped")
             code = exc.code
-            # Every child has stopped; tearing down this interpreter (rclpy, the middleware)
-            # took ~1 s more on a loaded machine: after a signal, leave at once.
-            _STUCK.append("interrupted")
-    if _STUCK:  # a clean-up thread still runs in rclpy: do not wait for it at exit
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    return code
+    # Every child has stopped and the output is written. Tearing down this interpreter (rclpy,
+    # the middleware) took ~1 s more on a loaded machine, with Python's own signal handlers
+    # back (a Ctrl-C then printed a traceback), and a clean-up thread may still be stuck in
+    # rclpy: leave at once.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _up(args: argparse.Namespace, opts: GraphOptions, scenario: str, interrupt: Interrupt) -> int:
@@ -253,6 +254,10 @@ def _up(args: argparse.Namespace, opts: GraphOptions, scenario: str, interrupt: 
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     from flexlink_bringup.episode import running_graph_nodes  # noqa: PLC0415 (imports rclpy)
 
+    # From here until the children have stopped rclpy spins: a signal only sets the flag that
+    # every loop checks (an exception raised inside rclpy's C++ spin_once came out as a
+    # pybind11 RuntimeError traceback).
+    interrupt.raising = False
     interrupt.check()
     others = running_graph_nodes(
         domain_id=args.domain_id, wait_s=args.discovery_wait, stop_check=interrupt.check
@@ -401,8 +406,7 @@ def _episode(
             executor.shutdown(timeout_sec=0.5)
             context.try_shutdown()
 
-        if not bounded(_cleanup, 1.0, "the episode client's clean-up", _log):
-            _STUCK.append("episode client")
+        bounded(_cleanup, 0.5, "the episode client's clean-up", _log)  # main ends with _exit
     bounds = FaultBounds(
         max_late_fraction=args.max_late_fraction, max_saturation_s=args.max_saturation
     )
