@@ -122,7 +122,8 @@ def test_flexlink_up_recording_onto_a_full_disk(small_disk: Path, tmp_path: Path
     bags = list(small_disk.glob("*/bag"))
     assert len(bags) == 1
     info = bag_info(bags[0])
-    kept = int(err.split("encoder ticks")[0].rsplit(",", 1)[1].strip().split()[0])
-    encoder = next(t for t in info.topics if t.name == "/flexlink/encoder")
-    assert encoder.count == kept > 0
+    line = next(ln for ln in err.splitlines() if "finalized after the recording stopped" in ln)
+    kept = int(line.split(" encoder ticks")[0].rsplit(",", 1)[1])
+    messages = int(line.split("it keeps ")[1].split()[0])
+    assert messages == info.message_count and kept == sum(e.received for e in info.episodes) > 0
     assert info.partial, json.dumps(info.as_dict()["episodes"])  # labelled: shorter than 30 s

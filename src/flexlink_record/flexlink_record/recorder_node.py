@@ -520,11 +520,27 @@ class RecorderNode(Node):
         self._log_lost(lost)
 
     def _early_end(self, counts: dict[str, int], finalized: bool) -> str:
-        """Return the line of a recording that stopped early (disk full): what the bag keeps."""
+        """Return the line of a recording that stopped early (disk full): what the bag keeps.
+
+        A finalized bag is read back (``bag info``): what the file holds, not what was handed
+        to the writer (the chunk whose write failed may be lost).
+        """
+        if finalized:
+            from flexlink_record.info import bag_info  # noqa: PLC0415
+
+            try:
+                info = bag_info(self.bag_path)
+            except (BagError, OSError) as exc:
+                return f"bag {self.bag_path} finalized but not readable back: {exc}"
+            ticks = sum(e.received for e in info.episodes)
+            spans = ", ".join(f"{e.first_tick}-{e.last_tick}" for e in info.episodes) or "none"
+            return (
+                f"bag {self.bag_path} finalized after the recording stopped: it keeps "
+                f"{info.message_count} messages on {len(info.topics)} topics, {ticks} encoder "
+                f"ticks (ticks {spans})"
+            )
         ticks = max((n for t, n in counts.items() if t.endswith("/encoder")), default=0)
         kept = f"{sum(counts.values())} messages on {len(counts)} topics, {ticks} encoder ticks"
-        if finalized:
-            return f"bag {self.bag_path} finalized after the recording stopped: it keeps {kept}"
         return (
             f"bag {self.bag_path} not finalized ({self.failed}): up to {kept} were written; "
             f"when there is space again run: flexlink bag recover {self.bag_path}"
