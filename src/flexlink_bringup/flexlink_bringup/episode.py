@@ -557,8 +557,15 @@ def running_graph_nodes(
                         deadline = min(deadline, time.monotonic() + 0.3)
                     found.add(f"{ns}/{name}")
     finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown(timeout_sec=0.5)
-        context.try_shutdown()
+
+        def _cleanup() -> None:
+            executor.remove_node(node)
+            node.destroy_node()
+            executor.shutdown(timeout_sec=0.5)
+            context.try_shutdown()
+
+        from flexlink_bringup.interrupt import bounded  # noqa: PLC0415
+
+        # seconds on a loaded machine: bounded, so a signal during the probe ends quickly
+        bounded(_cleanup, 0.3 if stop_check is not None else 5.0, "the graph probe", lambda _: None)
     return sorted(found)
