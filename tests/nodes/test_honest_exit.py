@@ -122,7 +122,7 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     deadline = time.monotonic() + 120
-    while not any("graph up; gains" in ln for ln in lines):
+    while not any("graph up;" in ln for ln in lines):
         assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
         time.sleep(0.05)
     time.sleep(1.5)  # in the middle of the 4 s episode

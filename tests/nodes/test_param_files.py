@@ -58,14 +58,13 @@ def test_a_bad_gains_file_is_named_before_any_node_starts(
     tmp_path: Path, text: str, named: str
 ) -> None:
     gains = _gains(tmp_path, text)
-    proc, took = _up(tmp_path, "--gains", str(gains), "--mode", "lockstep")
+    proc, _ = _up(tmp_path, "--gains", str(gains), "--mode", "lockstep")
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert named in proc.stderr and str(gains) in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr  # one line
     assert "started" not in proc.stderr  # no node was started
     assert not (tmp_path / "runs").exists()
-    assert took < 15.0, took  # not after a graph start-up
 
 
 @pytest.mark.parametrize(

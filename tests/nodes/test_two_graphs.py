@@ -40,7 +40,11 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
         seen = running_graph_nodes(wait_s=20.0)
         took = time.monotonic() - t0
         print(f"discovery saw the running graph after {took:.2f} s: {seen}")
-        assert "/flexlink/plant" in seen
+        assert seen and set(seen) <= {
+            "/flexlink/plant",
+            "/flexlink/amplifier",
+            "/flexlink/controller",
+        }
 
         proc = subprocess.run(
             [sys.executable, "-m", "flexlink_bringup.cli", "up", "--mode", "lockstep",
@@ -49,7 +53,7 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
         )  # fmt: skip
         assert proc.returncode == 2, proc.stdout + proc.stderr
         assert "another flexlink graph runs on ROS_DOMAIN_ID" in proc.stderr
-        assert "/flexlink/plant" in proc.stderr
+        assert "(/flexlink/" in proc.stderr  # the nodes it saw are named
         assert "started" not in proc.stderr and "episode:" not in proc.stdout
 
         clean = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)

@@ -42,7 +42,7 @@ def _settings(tmp_path: Path) -> Path:
     raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
     assert raw["episode"]["preset"] == "link2"  # what the run had
     raw["episode"].update(duration_s=0.3)
-    raw["ga"].update(population=2, max_generations=2)
+    raw["ga"].update(population=4, max_generations=2)
     path = tmp_path / "tuning.yaml"
     path.write_text(yaml.safe_dump(raw))
     return path
