@@ -53,7 +53,7 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
 def _fill(bag: BagWriter) -> int:
     """Write 1 kB messages until the disk is full; return how many went in."""
     cid = bag.add_topic("/flexlink/blob", "std_msgs/msg/String")
-    payload = os.urandom(1000)  # incompressible
+    payload = os.urandom(1000)  # (the same in every message: zstd compresses across them)
     n = 0
     with pytest.raises(BagWriteError, match="No space left on device"):
         for n in range(100_000):
@@ -69,7 +69,8 @@ def test_a_writer_on_a_full_disk_finalizes_with_its_reserve(small_disk: Path) ->
     assert bag.write_error is not None and not bag.reserve_path.exists()
     bag.close()  # no exception: the freed reserve holds the rest and the summary
     info = bag_info(path)
-    assert 0 < info.message_count <= written
+    # the message whose chunk could not be written first is in it too (it was in the chunk)
+    assert 0 < info.message_count <= written + 1
     assert (path / "metadata.yaml").exists() and not (path / ".reserve").exists()
 
 
@@ -121,7 +122,8 @@ def test_flexlink_up_recording_onto_a_full_disk(small_disk: Path, tmp_path: Path
     bags = list(small_disk.glob("*/bag"))
     assert len(bags) == 1
     info = bag_info(bags[0])
-    kept = int(err.split("encoder ticks")[0].rsplit(",", 1)[1].strip().split()[0])
-    encoder = next(t for t in info.topics if t.name == "/flexlink/encoder")
-    assert encoder.count == kept > 0
+    line = next(ln for ln in err.splitlines() if "finalized after the recording stopped" in ln)
+    kept = int(line.split(" encoder ticks")[0].rsplit(",", 1)[1])
+    messages = int(line.split("it keeps ")[1].split()[0])
+    assert messages == info.message_count and kept == sum(e.received for e in info.episodes) > 0
     assert info.partial, json.dumps(info.as_dict()["episodes"])  # labelled: shorter than 30 s
