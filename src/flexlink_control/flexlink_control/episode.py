@@ -281,7 +281,7 @@ def simulate_episode(
 
 def prepare_episode(
     plant: Plant,
-    controller: TipFeedbackController,
+    controller: Controller,
     amplifier: Amplifier,
     setpoint_rad: float | FloatArray,
     duration_s: float,

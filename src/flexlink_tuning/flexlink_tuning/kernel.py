@@ -424,6 +424,11 @@ def simulate_cases(
     dt = cases[0].plant.dt_s
     preps = []
     for cs in cases:
+        if not isinstance(cs.controller, TipFeedbackController):
+            raise ControlError(
+                f"the kernel runs the tip-feedback law (eq. 4.1) only, got "
+                f"{type(cs.controller).__name__}; use flexlink_control.episode.simulate_episode"
+            )
         if abs(cs.plant.dt_s - dt) > 1e-12:
             raise ControlError(f"cases need one tick period, got {dt} and {cs.plant.dt_s} s")
         preps.append(

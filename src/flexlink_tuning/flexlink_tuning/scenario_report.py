@@ -6,8 +6,10 @@ eq. 4.2 fitness ``F`` and whether the unsafe rule stopped it, the Table 4.1 step
 measured tip position ``L theta + y`` (target ``L theta_d``; :func:`~flexlink_tuning.metrics.
 step_metrics`), the amplifier's saturated fraction, ``decaying`` (the tip error's RMS over the
 last quarter of the episode is below its RMS over the second quarter: an oscillation that grows
-or holds is not decaying) and ``stability_margin`` from the linear analyzer when
-``flexlink_control.analysis`` provides one (else empty: this module does not analyse).
+or holds is not decaying) and the linear analyzer's verdict
+(:mod:`flexlink_control.analysis`, the loop as the graph runs it): ``stability_margin = 1 -
+spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input;
+empty for a scenario with extra command delay, which the analyzer does not model.
 
 The figure has one band per scenario: the measured tip step responses (normalised to the
 target) and the Bode magnitude of each scenario's plant from drive to measured tip position
@@ -24,6 +26,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flexlink_control.analysis import analyze_loop, closed_loop
+from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
+from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.plant import Plant
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -49,8 +54,11 @@ COLUMNS = (
     "saturated_fraction",
     "decaying",
     "stability_margin",
+    "spectral_radius",
+    "gain_margin_db",
+    "phase_margin_deg",
 )
-"""Columns of :func:`scenario_table` rows (times [s], overshoot [%], ess [m])."""
+"""Columns of :func:`scenario_table` rows (times [s], overshoot [%], ess [m], margins [dB, deg])."""
 
 
 def _decaying(tip: NDArray[np.float64], target: float) -> bool:
@@ -62,17 +70,33 @@ def _decaying(tip: NDArray[np.float64], target: float) -> bool:
     return bool(np.all(np.isfinite(e)) and rms(q4) < rms(q2))
 
 
-def _margin(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) -> float | None:
-    """Return the linear analyzer's stability margin if ``flexlink_control.analysis`` has one."""
-    try:
-        from flexlink_control import analysis  # type: ignore[attr-defined]  # noqa: PLC0415
-    except ImportError:
-        return None
-    fn = getattr(analysis, "stability_margin", None)
-    if fn is None:
-        return None
+def _analysis(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) -> dict[str, Any]:
+    """Return the linear analyzer's verdict (``flexlink_control.analysis``) for one scenario.
+
+    Spectral radius, ``stability_margin = 1 - spectral radius``, gain and phase margins of the
+    loop broken at the plant input. The analyzer models the graph's one-tick command delay only,
+    so a scenario with extra delay ticks gets no linear verdict (None) rather than a wrong one.
+    """
     sc = backend.scenarios.scenarios[index]
-    return float(fn(sc.params(), gains, model=sc.model, command_delay_ticks=sc.command_delay_ticks))
+    none = {"spectral_radius": None, "stability_margin": None}
+    none |= {"gain_margin_db": None, "phase_margin_deg": None}
+    if sc.command_delay_ticks:
+        return none
+    dt = backend.episode.dt_s
+    plant = _plant(sc, dt)
+    ctrl = TipFeedbackController(TipFeedbackGains(*map(float, gains)), dt_s=dt)
+    amp = Amplifier(plant.params.amplifier, mode="current", dt_s=dt)
+    res = analyze_loop(closed_loop(plant, ctrl, amp))
+    return {
+        "spectral_radius": res.spectral_radius,
+        "stability_margin": 1.0 - res.spectral_radius,
+        "gain_margin_db": res.gain_margin_db,
+        "phase_margin_deg": res.phase_margin_deg,
+    }
+
+
+def _plant(sc: Any, dt_s: float) -> Plant:
+    return Plant(sc.params(), ModelConfig(model=sc.model), dt_s=dt_s)
 
 
 def scenario_table(backend: ScenarioBackend, gains: ArrayLike) -> list[dict[str, Any]]:
@@ -96,7 +120,7 @@ def scenario_table(backend: ScenarioBackend, gains: ArrayLike) -> list[dict[str,
                 **{k: m.get(k, math.nan) for k in COLUMNS[3:9]},
                 "saturated_fraction": float(rec.saturated[:, 0].mean()),
                 "decaying": _decaying(tip, target),
-                "stability_margin": _margin(backend, i, g[0]),
+                **_analysis(backend, i, g[0]),
             }
         )
     return rows
@@ -149,7 +173,7 @@ def plot_scenarios(
         ax.axhspan(0.98, 1.02, color="0.85")
         ax.set_ylabel(sc.name, rotation=0, ha="right", va="center", fontsize=7)
         ax.tick_params(labelsize=7)
-        plant = Plant(sc.params(), ModelConfig(model=sc.model), dt_s=backend.episode.dt_s)
+        plant = _plant(sc, backend.episode.dt_s)
         h = _zoh_response(plant, w)
         ax = axes[i, 1]
         ax.loglog(w / (2 * math.pi), np.abs(h), lw=1.0)
