@@ -191,3 +191,23 @@ def test_flexlink_tune_scenarios_writes_the_per_scenario_results(tmp_path: Path)
     assert b(np.array([[g["kp"], g["kd"], g["kf"]]]))[0] == pytest.approx(
         summary["best_fitness"], rel=1e-12
     )
+
+
+def test_flexlink_analyze_scenarios_gives_the_same_table_for_a_gains_file(tmp_path: Path) -> None:
+    from flexlink_bringup.commands.analyze import analyze_scenarios  # noqa: PLC0415
+    from flexlink_tuning.outputs import write_gains_yaml  # noqa: PLC0415
+
+    sset = tmp_path / "two.yaml"
+    sset.write_text("name: two\nscenarios:\n  - name: a\n  - name: b\n    damping_scale: 2.0\n")
+    settings = tmp_path / "tuning.yaml"
+    settings.write_text("episode: {duration_s: 0.5}\n")
+    gains = write_gains_yaml(tmp_path / "g.yaml", THESIS_GA)
+    doc = analyze_scenarios(gains, str(sset), preset=None, settings=str(settings), out=tmp_path)
+    rows = scenario_table(
+        ScenarioBackend(load_scenarios(sset), EpisodeSettings(duration_s=0.5)), THESIS_GA
+    )
+    assert [r["scenario"] for r in doc["scenarios"]] == ["a", "b"]
+    for got, want in zip(doc["scenarios"], rows, strict=True):
+        assert got["fitness_m2s"] == want["fitness_m2s"]
+        assert got["stability_margin"] == pytest.approx(want["stability_margin"], rel=1e-9)
+    assert all(Path(f).stat().st_size > 0 for f in doc["files"])

@@ -68,6 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--settings", default="tuning", help="tuning settings YAML for the episode and fitness"
     )
+    parser.add_argument(
+        "--scenarios",
+        default=None,
+        metavar="FILE",
+        help="scenario set (config/scenarios/NAME.yaml or a path): the per-scenario table "
+        "(fitness, Table 4.1 metrics, stability margin) of these tip-feedback gains instead",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write plots and analysis.json")
     parser.add_argument("--json", action="store_true", help="print JSON on stdout")
 
@@ -245,8 +252,56 @@ def _fmt(v: float | None, spec: str, unit: str = "") -> str:
     return "-" if v is None else f"{v:{spec}}{unit}"
 
 
+def analyze_scenarios(
+    gains: Path, scenarios: str, *, preset: str | None, settings: str, out: Path | None
+) -> dict[str, Any]:
+    """Per-scenario table of tip-feedback gains (``flexlink tune --scenarios`` writes the same)."""
+    from flexlink_tuning.outputs import read_gains_yaml  # noqa: PLC0415
+    from flexlink_tuning.scenario_report import (  # noqa: PLC0415
+        plot_scenarios,
+        scenario_table,
+        write_scenario_table,
+    )
+    from flexlink_tuning.scenarios import ScenarioBackend, load_scenarios  # noqa: PLC0415
+
+    g = read_gains_yaml(gains)
+    sset = load_scenarios(scenarios)
+    if preset is not None:
+        sset = sset.with_preset(preset)
+    tuning = load_tuning_settings(settings)
+    backend = ScenarioBackend(sset, tuning.episode, tuning.fitness)
+    rows = scenario_table(backend, g)
+    doc: dict[str, Any] = {
+        "gains_file": str(gains),
+        "gains": dict(zip(("kp", "kd", "kf"), map(float, g), strict=True)),
+        "scenario_set": sset.name,
+        "scenarios": rows,
+    }
+    if out is not None:
+        csv_path, json_path = write_scenario_table(Path(out), rows)
+        doc["files"] = [str(csv_path), str(json_path), str(plot_scenarios(Path(out), backend, g))]
+    return _jsonable(doc)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``flexlink analyze``."""
+    if args.scenarios is not None:
+        sdoc = analyze_scenarios(
+            args.gains, args.scenarios, preset=args.preset, settings=args.settings, out=args.out
+        )
+        if args.json:
+            print(json.dumps(sdoc))
+            return 0
+        print(f"{sdoc['gains_file']} on {sdoc['scenario_set']}:")
+        print(f"  {'scenario':28s} {'F [m^2 s]':>10s} unsafe {'settle [s]':>10s} margin")
+        for r in sdoc["scenarios"]:
+            print(
+                f"  {r['scenario']:28s} {r['fitness_m2s']:10.4g} {r['unsafe']!s:6s} "
+                f"{_fmt(r['settling_time_s'], '10.3f')} {_fmt(r['stability_margin'], '.4f')}"
+            )
+        for f in sdoc.get("files", []):
+            print(f"  file: {f}")
+        return 0
     doc = analyze_gains(
         args.gains,
         preset=args.preset,
