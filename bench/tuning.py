@@ -427,6 +427,56 @@ def robust_speed(backend: BatchBackend, settings: Any, seed: int = 0) -> dict[st
     }
 
 
+def scenario_summary(backend: ScenarioBackend, gains: list[float]) -> dict[str, Any]:
+    """Worst F, worst settling, smallest stability margin of ``gains`` over a scenario set."""
+    from flexlink_tuning.scenario_report import scenario_table  # noqa: PLC0415
+
+    rows = scenario_table(backend, gains)
+    w = backend.step_weights()
+    settle = [r["settling_time_s"] for r in rows]
+    margins = [r["stability_margin"] for r in rows if r["stability_margin"] is not None]
+    worst = int(np.argmax([r["fitness_m2s"] for r in rows]))
+    return {
+        "gains": [float(v) for v in gains],
+        "worst_fitness_m2s": rows[worst]["fitness_m2s"],
+        "worst_fitness_scenario": rows[worst]["scenario"],
+        "worst_step_scaled_fitness_m2s": float(
+            max(r["fitness_m2s"] * wi for r, wi in zip(rows, w, strict=True))
+        ),
+        "worst_settling_time_s": (
+            None if any(not np.isfinite(x) for x in settle) else float(max(settle))
+        ),
+        "scenarios_not_settled": int(sum(not np.isfinite(x) for x in settle)),
+        "unsafe_scenarios": int(sum(r["unsafe"] for r in rows)),
+        "not_decaying_scenarios": int(sum(not r["decaying"] for r in rows)),
+        "min_stability_margin": float(min(margins)) if margins else None,
+        "linearly_unstable_scenarios": int(sum(m <= 0 for m in margins)),
+        "table": rows,
+    }
+
+
+def robust_table(
+    backend: BatchBackend, settings: Any, preset: str, seed: int = 0
+) -> dict[str, Any]:
+    """Thesis GA/BFO gains, nominal-tuned and robust-tuned (worst) gains over rig_uncertainty."""
+    ga = replace(settings.ga, tolerance=0.0)
+    nominal_backend = replace(backend, episode=replace(backend.episode, preset=preset))
+    sset = load_scenarios("rig_uncertainty").with_preset(preset)
+    robust = ScenarioBackend(sset, nominal_backend.episode, backend.fitness)
+    nominal = run(GeneticAlgorithm(ga, seed=seed), nominal_backend)
+    rob = run(GeneticAlgorithm(ga, seed=seed), robust)
+    out: dict[str, Any] = {"preset": preset, "scenario_set": sset.name, "seed": seed}
+    for name, g in (
+        ("thesis_ga", THESIS_GAINS["ga"]),
+        ("thesis_bfo", THESIS_GAINS["bfo"]),
+        ("nominal_tuned_ga", nominal.best_gains.tolist()),
+        ("robust_tuned_ga_worst", rob.best_gains.tolist()),
+    ):
+        out[name] = scenario_summary(robust, g)
+        print(f"  robust table {preset} {name}: {out[name]['gains']}", file=sys.stderr)
+    return out
+
+
 def _plant(backend: BatchBackend, batch: int) -> Any:
     from flexlink_sim.model import ModelConfig  # noqa: PLC0415
     from flexlink_sim.plant import Plant  # noqa: PLC0415
@@ -498,6 +548,13 @@ def main() -> int:
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-robust", action="store_true")
     ap.add_argument(
+        "--robust-table",
+        default=None,
+        metavar="PRESETS",
+        help="comma-separated presets: thesis, nominal-tuned and robust-tuned gains over "
+        "rig_uncertainty on each (docs/tuning.md)",
+    )
+    ap.add_argument(
         "--numpy-generations",
         type=int,
         default=10,
@@ -520,6 +577,10 @@ def main() -> int:
         result["speed"]["target_speedup_chunked_vs_dlsim"] = 100.0
     if not args.skip_robust:
         result["robust"] = robust_speed(backend, settings)
+    if args.robust_table:
+        result["robust_table"] = {
+            p: robust_table(backend, settings, p) for p in args.robust_table.split(",")
+        }
     print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:
