@@ -395,6 +395,58 @@ def kernel_speed(
     return out
 
 
+def cpu_speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
+    """The budgets in CPU time of this process, one kernel thread (robust to a loaded machine).
+
+    On a shared machine the wall time of each phase depends on what the others run meanwhile;
+    the CPU time a single-threaded phase consumes does not (much). Ratios of these are the
+    speed-ups a quiet core gives; with two threads the wall time is at best half.
+    """
+    from flexlink_tuning import kernel  # noqa: PLC0415
+
+    rng = np.random.default_rng(2)
+    kernel.set_threads(1)
+    try:
+        pops = [LO + rng.random((50, 3)) * (HI - LO) for _ in range(100)]
+        backend(pops[0])
+        t0 = time.process_time()
+        for g in pops:
+            backend(g)
+        t_ga = time.process_time() - t0
+        all_g = np.vstack(pops)
+        backend(all_g[:1000], chunk_size=1000)
+        t0 = time.process_time()
+        backend(all_g, chunk_size=1000)
+        t_chunk = time.process_time() - t0
+    finally:
+        kernel.set_threads(None)
+    rec = backend.simulate(pops[-1][:1])
+    plant = _plant(backend, 1)
+    sys_d = (
+        plant.discrete.Phi,
+        plant.discrete.Gamma.reshape(-1, 1),
+        plant.model.hub_angle_row.reshape(1, -1),
+        np.zeros((1, 1)),
+        backend.episode.dt_s,
+    )
+    d = np.concatenate([[0.0], rec.drive[:-1, 0]])
+    t0 = time.process_time()
+    for _ in range(dlsim_episodes):
+        scipy.signal.dlsim(sys_d, d, x0=np.zeros(plant.n_states))
+    t_dl = (time.process_time() - t0) / dlsim_episodes
+    return {
+        "kernel_threads": 1,
+        "ga_budget_100x50_cpu_s": t_ga,
+        "chunked_5000_in_1000_cpu_s": t_chunk,
+        "dlsim_per_episode_cpu_s": t_dl,
+        "dlsim_budget_cpu_s_scaled": t_dl * 5000,
+        "speedup_vs_dlsim_cpu": t_dl * 5000 / t_ga,
+        "speedup_chunked_vs_dlsim_cpu": t_dl * 5000 / t_chunk,
+        "kernel_steps_per_cpu_s_B50": 100 * 50 * backend.episode.n_ticks / t_ga,
+        "kernel_steps_per_cpu_s_B1000": 5000 * backend.episode.n_ticks / t_chunk,
+    }
+
+
 def robust_speed(backend: BatchBackend, settings: Any, seed: int = 0) -> dict[str, Any]:
     """Thesis GA (100 x 50, no stall stop) nominal vs over the 20 rig_uncertainty scenarios."""
     ga = replace(settings.ga, tolerance=0.0)
@@ -548,6 +600,9 @@ def main() -> int:
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-robust", action="store_true")
     ap.add_argument(
+        "--cpu", action="store_true", help="also the budgets in CPU time (one kernel thread)"
+    )
+    ap.add_argument(
         "--robust-table",
         default=None,
         metavar="PRESETS",
@@ -575,6 +630,8 @@ def main() -> int:
         result["speed"]["kernel_steps_per_s"] = result["kernel"]["kernel_steps_per_s"]
         result["speed"]["target_speedup_vs_dlsim_ga"] = 20.0
         result["speed"]["target_speedup_chunked_vs_dlsim"] = 100.0
+    if args.cpu:
+        result["cpu"] = cpu_speed(backend, min(args.dlsim_episodes, 100))
     if not args.skip_robust:
         result["robust"] = robust_speed(backend, settings)
     if args.robust_table:
