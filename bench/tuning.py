@@ -395,6 +395,58 @@ def kernel_speed(
     return out
 
 
+def cpu_speed(backend: BatchBackend, dlsim_episodes: int) -> dict[str, Any]:
+    """The budgets in CPU time of this process, one kernel thread (robust to a loaded machine).
+
+    On a shared machine the wall time of each phase depends on what the others run meanwhile;
+    the CPU time a single-threaded phase consumes does not (much). Ratios of these are the
+    speed-ups a quiet core gives; with two threads the wall time is at best half.
+    """
+    from flexlink_tuning import kernel  # noqa: PLC0415
+
+    rng = np.random.default_rng(2)
+    kernel.set_threads(1)
+    try:
+        pops = [LO + rng.random((50, 3)) * (HI - LO) for _ in range(100)]
+        backend(pops[0])
+        t0 = time.process_time()
+        for g in pops:
+            backend(g)
+        t_ga = time.process_time() - t0
+        all_g = np.vstack(pops)
+        backend(all_g[:1000], chunk_size=1000)
+        t0 = time.process_time()
+        backend(all_g, chunk_size=1000)
+        t_chunk = time.process_time() - t0
+    finally:
+        kernel.set_threads(None)
+    rec = backend.simulate(pops[-1][:1])
+    plant = _plant(backend, 1)
+    sys_d = (
+        plant.discrete.Phi,
+        plant.discrete.Gamma.reshape(-1, 1),
+        plant.model.hub_angle_row.reshape(1, -1),
+        np.zeros((1, 1)),
+        backend.episode.dt_s,
+    )
+    d = np.concatenate([[0.0], rec.drive[:-1, 0]])
+    t0 = time.process_time()
+    for _ in range(dlsim_episodes):
+        scipy.signal.dlsim(sys_d, d, x0=np.zeros(plant.n_states))
+    t_dl = (time.process_time() - t0) / dlsim_episodes
+    return {
+        "kernel_threads": 1,
+        "ga_budget_100x50_cpu_s": t_ga,
+        "chunked_5000_in_1000_cpu_s": t_chunk,
+        "dlsim_per_episode_cpu_s": t_dl,
+        "dlsim_budget_cpu_s_scaled": t_dl * 5000,
+        "speedup_vs_dlsim_cpu": t_dl * 5000 / t_ga,
+        "speedup_chunked_vs_dlsim_cpu": t_dl * 5000 / t_chunk,
+        "kernel_steps_per_cpu_s_B50": 100 * 50 * backend.episode.n_ticks / t_ga,
+        "kernel_steps_per_cpu_s_B1000": 5000 * backend.episode.n_ticks / t_chunk,
+    }
+
+
 def robust_speed(backend: BatchBackend, settings: Any, seed: int = 0) -> dict[str, Any]:
     """Thesis GA (100 x 50, no stall stop) nominal vs over the 20 rig_uncertainty scenarios."""
     ga = replace(settings.ga, tolerance=0.0)
@@ -425,6 +477,56 @@ def robust_speed(backend: BatchBackend, settings: Any, seed: int = 0) -> dict[st
         "nominal_gains_worst_scenario_fitness": float(f_nom.max()),
         "robust_gains_worst_scenario_fitness": float(f_rob.max()),
     }
+
+
+def scenario_summary(backend: ScenarioBackend, gains: list[float]) -> dict[str, Any]:
+    """Worst F, worst settling, smallest stability margin of ``gains`` over a scenario set."""
+    from flexlink_tuning.scenario_report import scenario_table  # noqa: PLC0415
+
+    rows = scenario_table(backend, gains)
+    w = backend.step_weights()
+    settle = [r["settling_time_s"] for r in rows]
+    margins = [r["stability_margin"] for r in rows if r["stability_margin"] is not None]
+    worst = int(np.argmax([r["fitness_m2s"] for r in rows]))
+    return {
+        "gains": [float(v) for v in gains],
+        "worst_fitness_m2s": rows[worst]["fitness_m2s"],
+        "worst_fitness_scenario": rows[worst]["scenario"],
+        "worst_step_scaled_fitness_m2s": float(
+            max(r["fitness_m2s"] * wi for r, wi in zip(rows, w, strict=True))
+        ),
+        "worst_settling_time_s": (
+            None if any(not np.isfinite(x) for x in settle) else float(max(settle))
+        ),
+        "scenarios_not_settled": int(sum(not np.isfinite(x) for x in settle)),
+        "unsafe_scenarios": int(sum(r["unsafe"] for r in rows)),
+        "not_decaying_scenarios": int(sum(not r["decaying"] for r in rows)),
+        "min_stability_margin": float(min(margins)) if margins else None,
+        "linearly_unstable_scenarios": int(sum(m <= 0 for m in margins)),
+        "table": rows,
+    }
+
+
+def robust_table(
+    backend: BatchBackend, settings: Any, preset: str, seed: int = 0
+) -> dict[str, Any]:
+    """Thesis GA/BFO gains, nominal-tuned and robust-tuned (worst) gains over rig_uncertainty."""
+    ga = replace(settings.ga, tolerance=0.0)
+    nominal_backend = replace(backend, episode=replace(backend.episode, preset=preset))
+    sset = load_scenarios("rig_uncertainty").with_preset(preset)
+    robust = ScenarioBackend(sset, nominal_backend.episode, backend.fitness)
+    nominal = run(GeneticAlgorithm(ga, seed=seed), nominal_backend)
+    rob = run(GeneticAlgorithm(ga, seed=seed), robust)
+    out: dict[str, Any] = {"preset": preset, "scenario_set": sset.name, "seed": seed}
+    for name, g in (
+        ("thesis_ga", THESIS_GAINS["ga"]),
+        ("thesis_bfo", THESIS_GAINS["bfo"]),
+        ("nominal_tuned_ga", nominal.best_gains.tolist()),
+        ("robust_tuned_ga_worst", rob.best_gains.tolist()),
+    ):
+        out[name] = scenario_summary(robust, g)
+        print(f"  robust table {preset} {name}: {out[name]['gains']}", file=sys.stderr)
+    return out
 
 
 def _plant(backend: BatchBackend, batch: int) -> Any:
@@ -498,6 +600,16 @@ def main() -> int:
     ap.add_argument("--skip-speed", action="store_true")
     ap.add_argument("--skip-robust", action="store_true")
     ap.add_argument(
+        "--cpu", action="store_true", help="also the budgets in CPU time (one kernel thread)"
+    )
+    ap.add_argument(
+        "--robust-table",
+        default=None,
+        metavar="PRESETS",
+        help="comma-separated presets: thesis, nominal-tuned and robust-tuned gains over "
+        "rig_uncertainty on each (docs/tuning.md)",
+    )
+    ap.add_argument(
         "--numpy-generations",
         type=int,
         default=10,
@@ -518,8 +630,14 @@ def main() -> int:
         result["speed"]["kernel_steps_per_s"] = result["kernel"]["kernel_steps_per_s"]
         result["speed"]["target_speedup_vs_dlsim_ga"] = 20.0
         result["speed"]["target_speedup_chunked_vs_dlsim"] = 100.0
+    if args.cpu:
+        result["cpu"] = cpu_speed(backend, min(args.dlsim_episodes, 100))
     if not args.skip_robust:
         result["robust"] = robust_speed(backend, settings)
+    if args.robust_table:
+        result["robust_table"] = {
+            p: robust_table(backend, settings, p) for p in args.robust_table.split(",")
+        }
     print(json.dumps(jsonable(result)), file=sys.stderr)  # partial result, in case of a crash
     if args.graph:
         try:

@@ -131,6 +131,10 @@ def test_a_robust_run_finds_gains_safe_and_decaying_in_every_scenario(tmp_path: 
     assert [r["scenario"] for r in rows] == backend.scenarios.names
     for r in rows:
         assert not r["unsafe"] and r["decaying"], r
+    # and the linear analyzer (flexlink_control.analysis) calls the loop stable where it models
+    # it (no extra command delay: the first two scenarios)
+    assert [r["stability_margin"] is None for r in rows] == [False, False, True]
+    assert all(r["stability_margin"] > 0 for r in rows[:2]), rows
     csv_path, json_path = write_scenario_table(tmp_path, rows)
     assert csv_path.read_text().splitlines()[0].split(",") == list(COLUMNS)
     assert len(json.loads(json_path.read_text())) == 3
@@ -187,3 +191,23 @@ def test_flexlink_tune_scenarios_writes_the_per_scenario_results(tmp_path: Path)
     assert b(np.array([[g["kp"], g["kd"], g["kf"]]]))[0] == pytest.approx(
         summary["best_fitness"], rel=1e-12
     )
+
+
+def test_flexlink_analyze_scenarios_gives_the_same_table_for_a_gains_file(tmp_path: Path) -> None:
+    from flexlink_bringup.commands.analyze import analyze_scenarios  # noqa: PLC0415
+    from flexlink_tuning.outputs import write_gains_yaml  # noqa: PLC0415
+
+    sset = tmp_path / "two.yaml"
+    sset.write_text("name: two\nscenarios:\n  - name: a\n  - name: b\n    damping_scale: 2.0\n")
+    settings = tmp_path / "tuning.yaml"
+    settings.write_text("episode: {duration_s: 0.5}\n")
+    gains = write_gains_yaml(tmp_path / "g.yaml", THESIS_GA)
+    doc = analyze_scenarios(gains, str(sset), preset=None, settings=str(settings), out=tmp_path)
+    rows = scenario_table(
+        ScenarioBackend(load_scenarios(sset), EpisodeSettings(duration_s=0.5)), THESIS_GA
+    )
+    assert [r["scenario"] for r in doc["scenarios"]] == ["a", "b"]
+    for got, want in zip(doc["scenarios"], rows, strict=True):
+        assert got["fitness_m2s"] == want["fitness_m2s"]
+        assert got["stability_margin"] == pytest.approx(want["stability_margin"], rel=1e-9)
+    assert all(Path(f).stat().st_size > 0 for f in doc["files"])
