@@ -10,6 +10,7 @@ link:
   thickness_m: 0.002261        # ASSUMED: Table 3.1 says 2.261 cm, a typo for 2.261 mm (a 2.26 cm steel bar is not a flexible link)
   density_kg_m3: 7850.0        # ASSUMED: 1095 spring steel (section 3.3.1), density not given
   youngs_modulus_pa: 2.0684e+11 # Table 3.3
+  root_compliance_rad_nm: 0.0  # rigid clamp: the stiffness follows from the geometry, 3EI/L (calibration parameter, docs/model.md)
   # derived (not stored): rho_A = 1.35246 kg/m, I = 7.340e-11 m^4, EI = 15.181 N m^2
 
 motor:
@@ -18,6 +19,7 @@ motor:
   torque_constant_nm_a: 0.119        # Table 3.2
   back_emf_constant_v_s_rad: 0.119   # Table 3.2
   gear_ratio: 100.0                  # Table 3.3
+  gear_efficiency: 1.0               # ASSUMED: eq. 3.6 has no drive loss (the rig presets take Quanser's 0.75)
   rotor_inertia_kg_m2: 6.28e-6       # Table 3.3 "moment of inertia at motor shaft"
   max_continuous_current_a: 0.944    # Table 3.3 (motor rating; not enforced by the model)
   mechanical_time_constant_s: 0.005  # Table 3.3 (5 ms; not used by the beam models)
@@ -25,12 +27,14 @@ motor:
 hub:
   bracket_inertia_kg_m2: 7.361e-4    # Table 3.3 "drive mounting bracket"; J_h = this + N_r^2 J_m (eq. 3.5) = 0.063536
   viscous_friction_nm_s_rad: 0.0     # ASSUMED: not given, default 0
+  coulomb_friction_nm: 0.0           # ASSUMED: not given, default 0
   torsional_stiffness_nm_rad: 22.0   # Table 3.3; not used by the beam models (3EI/L = 207 N m/rad, docs/model.md)
 
 payload:
   # Table 3.3 "moment of inertia of compounded end effector system", interpreted (ASSUMED) as the
   # inertia of link plus end effector about the hub axis: J_ee = rho_A L^3/3 + m_p L^2 + J_p.
   # For link 1 the "end effector" is the whole second axis (motor, drive, link 2), hence 3.4 kg.
+  compound_inertia_reading: link_and_end_effector  # kept so the thesis results stay reproducible; Quanser's J22/J12 is the end effector alone (rig presets)
   compound_inertia_kg_m2: 0.17043
   # derived: m_p = (J_ee - rho_A L^3 / 3) / L^2 = (0.17043 - 0.0048003) / 0.0484 = 3.42210 kg
   tip_mass_kg: 3.42210

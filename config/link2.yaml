@@ -11,6 +11,7 @@ link:
   thickness_m: 0.00127         # Table 3.1 (0.127 cm)
   density_kg_m3: 7850.0        # ASSUMED: 1095 spring steel (section 3.3.1), density not given
   youngs_modulus_pa: 2.0684e+11 # Table 3.3
+  root_compliance_rad_nm: 0.0  # rigid clamp: the stiffness follows from the geometry, 3EI/L (calibration parameter, docs/model.md)
   # derived (not stored): rho_A = 0.37984 kg/m, I = 6.504e-12 m^4, EI = 1.3452 N m^2
 
 motor:
@@ -19,6 +20,7 @@ motor:
   torque_constant_nm_a: 0.0234       # Table 3.2
   back_emf_constant_v_s_rad: 0.0234  # Table 3.2
   gear_ratio: 50.0                   # Table 3.3
+  gear_efficiency: 1.0               # ASSUMED: eq. 3.6 has no drive loss (the rig presets take Quanser's 0.75)
   rotor_inertia_kg_m2: 1.03e-6       # Table 3.3 "moment of inertia at motor shaft"
   max_continuous_current_a: 1.21     # Table 3.3 (motor rating; not enforced by the model)
   mechanical_time_constant_s: 0.004  # Table 3.3 (4 ms; not used by the beam models)
@@ -26,11 +28,13 @@ motor:
 hub:
   bracket_inertia_kg_m2: 444.55e-6   # Table 3.3 "drive mounting bracket"; J_h = this + N_r^2 J_m (eq. 3.5) = 3.0196e-3
   viscous_friction_nm_s_rad: 0.0     # ASSUMED: not given, default 0
+  coulomb_friction_nm: 0.0           # ASSUMED: not given, default 0
   torsional_stiffness_nm_rad: 2.5    # Table 3.3; not used by the beam models (3EI/L = 18.3 N m/rad, docs/model.md)
 
 payload:
   # Table 3.3 "moment of inertia of compounded end effector system", interpreted (ASSUMED) as the
   # inertia of link plus end effector about the hub axis: J_ee = rho_A L^3/3 + m_p L^2 + J_p.
+  compound_inertia_reading: link_and_end_effector  # kept so the thesis results stay reproducible; Quanser's J22/J12 is the end effector alone (rig presets)
   compound_inertia_kg_m2: 0.0064387
   # derived: m_p = (J_ee - rho_A L^3 / 3) / L^2 = (0.0064387 - 0.0013482) / 0.0484 = 0.105176 kg
   tip_mass_kg: 0.105176

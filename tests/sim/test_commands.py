@@ -53,6 +53,18 @@ def test_modes_fem_hub_matches_amm_hub(capsys: pytest.CaptureFixture[str]) -> No
     assert amm["tip_mass"] == pytest.approx(0.105176)
 
 
+def test_modes_reports_the_parameters_it_used(capsys: pytest.CaptureFixture[str]) -> None:
+    out = _json(capsys, ["modes", "--preset", "quanser_stage2", "--boundary", "hub", "--json"])
+    assert out["preset"] == "quanser_stage2" and out["source"].endswith("quanser_stage2.yaml")
+    assert out["length"] == 0.20185 and out["thickness"] == 0.000889
+    assert out["tip_mass"] == 0.157 and out["gear_efficiency"] == 0.75
+    assert out["static_stiffness"] == pytest.approx(6.8578, rel=1e-4)  # Quanser's "6.9"
+    assert out["root_compliance"] == 0.0 and out["hub_viscous_friction"] == 1.5
+    assert out["encoder_counts_per_rev"] == 204_800
+    assert out["EI"] == pytest.approx(out["youngs_modulus"] * 0.0381 * 0.000889**3 / 12)
+    assert len(out["frequencies_hz"]) == 2 and len(out["beta_L"]) == 2
+
+
 def test_modes_table_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["modes", "--preset", "link1"]) == 0
     assert "beta L" in capsys.readouterr().out

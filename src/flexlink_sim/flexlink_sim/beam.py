@@ -13,6 +13,7 @@ Non-dimensional beam quantities: ``xi = x / L``, ``lambda = beta L`` with
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -30,6 +31,7 @@ __all__ = [
     "fem_element_matrices",
     "fem_model",
     "solve_amm_modes",
+    "static_tip_stiffness",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -86,6 +88,7 @@ class BeamModel:
     length_m: float
     _amm: AmmModes | None = None
     _fem_elements: int = 0
+    _fem_root_spring: bool = False
 
     @property
     def ndof(self) -> int:
@@ -118,15 +121,17 @@ class BeamModel:
             modes = self._amm
             Y = modes.shape_matrix(x, derivative)  # (P, nmodes) w-shapes (hub) or y-shapes
             if self.boundary == "hub":
-                # y = w - x theta, theta = sum phi_i'(0) q_i
-                slope0 = modes.shape_matrix(np.array([0.0]), 1)[0]
+                # y = w - x theta, theta = sum Theta_i q_i (Theta_i = phi_i'(0) without root spring)
+                hub = modes.hub_angles
                 if derivative == 0:
-                    Y = Y - np.outer(x, slope0)
+                    Y = Y - np.outer(x, hub)
                 elif derivative == 1:
-                    Y = Y - slope0[None, :]
+                    Y = Y - hub[None, :]
                 return Y
             return np.hstack([np.zeros((len(x), 1)), Y])
-        return _fem_deflection_matrix(self._fem_elements, L, x, derivative)
+        return _fem_deflection_matrix(
+            self._fem_elements, L, x, derivative, root_spring=self._fem_root_spring
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -153,34 +158,56 @@ def _basis(lam: FloatArray | float, xi: FloatArray | float, k: int) -> FloatArra
     )
 
 
-def _bc_matrix(lam: FloatArray, boundary: str, h: float, mu: float, j: float) -> FloatArray:
-    """Boundary-condition matrix (..., 4, 4); its determinant vanishes at the roots.
+def _bc_matrix(  # noqa: PLR0917 (the thesis' ratios, positional as before)
+    lam: FloatArray, boundary: str, h: float, mu: float, j: float, cr: float = 0.0
+) -> FloatArray:
+    """Boundary-condition matrix (..., 4, 4), or (..., 5, 5) for the hub with a root spring.
 
-    Root, clamped: phi(0) = 0, phi'(0) = 0. Root, hub: phi(0) = 0,
-    phi''(0) + h lam^4 phi'(0) = 0 (EI w''(0) = -J_h omega^2 w'(0)).
-    Tip: phi''(1) - j lam^4 phi'(1) = 0, phi'''(1) + mu lam^4 phi(1) = 0.
-    Every row is scaled to unit max-norm (a positive continuous factor).
+    Its determinant vanishes at the roots. Root, clamped: phi(0) = 0, phi'(0) = 0. Root, hub:
+    phi(0) = 0, phi''(0) + h lam^4 phi'(0) = 0 (EI w''(0) = -J_h omega^2 w'(0)).
+    Tip: phi''(1) - j lam^4 phi'(1) = 0, phi'''(1) + mu lam^4 phi(1) = 0 (xi-derivatives).
+
+    A torsional spring of compliance c between hub and beam root, ``cr = c EI / L > 0``:
+    clamped: ``phi'(0) - cr phi''(0) = 0`` (EI w''(0) = k_r w'(0)); hub: a fifth unknown, the
+    hub angle Theta (scaled like phi'(0)), with ``phi''(0) + h lam^4 Theta = 0``
+    (EI w''(0) = -J_h omega^2 Theta) and ``phi'(0) - (1 - cr h lam^4) Theta = 0`` (the spring:
+    Theta - w'(0) = c J_h omega^2 Theta). Every row is scaled to unit max-norm (a positive
+    continuous factor).
     """
     lam = np.asarray(lam, dtype=float)
     l3 = lam[..., None] ** 3
     l1 = lam[..., None]
     r0 = _basis(lam, 0.0, 0)
-    if boundary == "clamped":
-        r1 = _basis(lam, 0.0, 1)
-    else:
-        r1 = _basis(lam, 0.0, 2) + h * l3 * _basis(lam, 0.0, 1)
     r2 = _basis(lam, 1.0, 2) - j * l3 * _basis(lam, 1.0, 1)
     r3 = _basis(lam, 1.0, 3) + mu * l1 * _basis(lam, 1.0, 0)
+    if cr > 0.0 and boundary == "hub":
+        zero = np.zeros((*lam.shape, 1))
+        rows = [
+            np.concatenate([r0, zero], axis=-1),
+            np.concatenate([_basis(lam, 0.0, 2), h * l3], axis=-1),
+            np.concatenate([_basis(lam, 0.0, 1), -(1.0 - cr * h * l1**4)], axis=-1),
+            np.concatenate([r2, zero], axis=-1),
+            np.concatenate([r3, zero], axis=-1),
+        ]
+        mat = np.stack(rows, axis=-2)
+        return mat / np.max(np.abs(mat), axis=-1, keepdims=True)
+    if boundary == "clamped":
+        r1 = _basis(lam, 0.0, 1)
+        if cr > 0.0:
+            r1 = r1 - cr * l1 * _basis(lam, 0.0, 2)
+    else:
+        r1 = _basis(lam, 0.0, 2) + h * l3 * _basis(lam, 0.0, 1)
     mat = np.stack([r0, r1, r2, r3], axis=-2)
     return mat / np.max(np.abs(mat), axis=-1, keepdims=True)
 
 
-def amm_characteristic(
+def amm_characteristic(  # noqa: PLR0917 (public signature kept, ratio appended)
     beta_L: FloatArray | float,
     boundary: Literal["hub", "clamped"] = "clamped",
     mass_ratio: float = 0.0,
     inertia_ratio: float = 0.0,
     hub_ratio: float = 0.0,
+    root_compliance_ratio: float = 0.0,
 ) -> FloatArray:
     """Scaled determinant of the AMM boundary conditions; zero at the roots beta_j L.
 
@@ -192,6 +219,8 @@ def amm_characteristic(
         Root condition (clamped: eq. 3.12; hub: inertia J_h at the root).
     mass_ratio, inertia_ratio, hub_ratio : float
         mu = m_p / (rho_A L), j = J_p / (rho_A L^3), h = J_h / (rho_A L^3).
+    root_compliance_ratio : float
+        ``c EI / L`` of a torsional spring at the root in series with the beam (0: none).
 
     Returns
     -------
@@ -201,7 +230,9 @@ def amm_characteristic(
     """
     lam = np.asarray(beta_L, dtype=float)
     return np.asarray(
-        np.linalg.det(_bc_matrix(lam, boundary, hub_ratio, mass_ratio, inertia_ratio))
+        np.linalg.det(
+            _bc_matrix(lam, boundary, hub_ratio, mass_ratio, inertia_ratio, root_compliance_ratio)
+        )
     )
 
 
@@ -211,6 +242,8 @@ class AmmModes:
 
     ``phi_i(x) = scale_i * sum_k coeff[i, k] * basis_k(beta_i x)`` with the bounded basis of
     :func:`_basis`. For ``boundary="hub"`` mode 0 is the rigid mode ``x / sqrt(J_total)``.
+    ``hub_angles[i]`` is the hub angle of shape i (``phi_i'(0)`` without a root spring; with
+    one, the hub turns by more than the beam root); all zeros for the clamped boundary.
     """
 
     boundary: str
@@ -219,6 +252,7 @@ class AmmModes:
     omega_rad_s: FloatArray  # (n_flex,)
     coeff: FloatArray  # (n_flex, 4), including the normalization
     rigid_scale: float  # hub only: 1/sqrt(J_total), else 0
+    hub_angles: FloatArray  # (n_shapes,)
 
     @property
     def n_shapes(self) -> int:
@@ -271,6 +305,7 @@ def solve_amm_modes(
     hub_inertia: float,
     tip_mass: float,
     tip_inertia: float,
+    root_compliance: float = 0.0,
 ) -> AmmModes:
     """Solve the AMM characteristic equation and build normalized mode shapes.
 
@@ -285,12 +320,15 @@ def solve_amm_modes(
         L [m], E I [N m^2], mass per length [kg/m].
     hub_inertia, tip_mass, tip_inertia : float
         J_h [kg m^2] (hub boundary only), m_p [kg], J_p [kg m^2].
+    root_compliance : float
+        c [rad/(N m)] of a torsional spring at the clamp in series with the beam (0: rigid).
 
     Returns
     -------
     AmmModes
-        Shapes orthonormal in the full mass inner product
-        ``<f, g> = int rho_A f g dx + J_h f'(0) g'(0) [hub] + m_p f(L) g(L) + J_p f'(L) g'(L)``.
+        Shapes orthonormal in the full mass inner product ``<f, g> = int rho_A f g dx +
+        J_h Theta_f Theta_g [hub] + m_p f(L) g(L) + J_p f'(L) g'(L)`` (``Theta`` the hub angle
+        of a shape: ``f'(0)`` without a root spring).
     """
     if not isinstance(n_modes, int | np.integer) or n_modes < 1:
         raise BeamError(f"n_modes must be an integer >= 1, got {n_modes!r}")
@@ -300,44 +338,64 @@ def solve_amm_modes(
     mu = tip_mass / (rho_A * L)
     jr = tip_inertia / (rho_A * L**3)
     h = hub_inertia / (rho_A * L**3)
+    if not (np.isfinite(root_compliance) and root_compliance >= 0.0):
+        raise BeamError(f"root_compliance must be finite and >= 0, got {root_compliance!r}")
+    cr = float(root_compliance) * EI / L
+    spring_hub = cr > 0.0 and boundary == "hub"
 
     def grid_fun(lam: FloatArray) -> FloatArray:
-        return amm_characteristic(lam, boundary, mu, jr, h)
+        return amm_characteristic(lam, boundary, mu, jr, h, cr)
 
     def fun(lam: float) -> float:
-        return float(amm_characteristic(lam, boundary, mu, jr, h))
+        return float(amm_characteristic(lam, boundary, mu, jr, h, cr))
 
     lams = _find_roots(grid_fun, fun, int(n_modes))
     xg, wg = np.polynomial.legendre.leggauss(_GAUSS_POINTS)
     xi = 0.5 * (xg + 1.0)
     wq = 0.5 * wg
     coeffs = []
+    hub_flex = []
     for lam in lams:
-        mat = _bc_matrix(np.array(lam), boundary, h, mu, jr)
+        mat = _bc_matrix(np.array(lam), boundary, h, mu, jr, cr)
         c = np.linalg.svd(mat)[2][-1]
+        theta_hat = float(c[4]) if spring_hub else 0.0
+        c = c[:4]
         # unnormalized shape and its end values
         phi = _basis(float(lam), xi, 0) @ c
         d1_0 = (lam / L) * (_basis(np.array(lam), 0.0, 1) @ c)
         d0_1 = _basis(np.array(lam), 1.0, 0) @ c
         d1_1 = (lam / L) * (_basis(np.array(lam), 1.0, 1) @ c)
+        hub = (lam / L) * theta_hat if spring_hub else d1_0
         norm2 = rho_A * L * float(wq @ phi**2) + tip_mass * d0_1**2 + tip_inertia * d1_1**2
         if boundary == "hub":
-            norm2 += hub_inertia * d1_0**2
+            norm2 += hub_inertia * hub**2
         c = c / np.sqrt(norm2)
+        hub = hub / np.sqrt(norm2)
         # sign convention: positive tip deflection of the shape
         if _basis(np.array(lam), 1.0, 0) @ c < 0:
-            c = -c
+            c, hub = -c, -hub
         coeffs.append(c)
+        hub_flex.append(float(hub))
     omega = (lams / L) ** 2 * np.sqrt(EI / rho_A)
     J_total = hub_inertia + rho_A * L**3 / 3.0 + tip_mass * L**2 + tip_inertia
-    return AmmModes(
+    modes = AmmModes(
         boundary=boundary,
         length_m=L,
         beta_L=lams,
         omega_rad_s=omega,
         coeff=np.array(coeffs),
         rigid_scale=1.0 / np.sqrt(J_total) if boundary == "hub" else 0.0,
+        hub_angles=np.zeros(len(lams) + (1 if boundary == "hub" else 0)),
     )
+    if boundary == "hub":
+        # the hub angle of every shape: its root slope without a root spring (as before)
+        hub_angles = (
+            np.concatenate([[modes.rigid_scale], hub_flex])
+            if spring_hub
+            else modes.shape_matrix(np.array([0.0]), 1)[0]
+        )
+        modes = dataclasses.replace(modes, hub_angles=hub_angles)
+    return modes
 
 
 def amm_model(
@@ -352,6 +410,7 @@ def amm_model(
     tip_inertia: float,
     modal_zeta: float,
     hub_friction: float = 0.0,
+    root_compliance: float = 0.0,
 ) -> BeamModel:
     """Assumed-modes model of the slewing link (eq. 3.13-3.21, linearized).
 
@@ -372,6 +431,9 @@ def amm_model(
         Damping ratio of every flexible mode: ``D = diag(0, 2 zeta omega_j)`` in modal units.
     hub_friction : float
         Viscous hub friction [N m s/rad], adds ``b a a^T`` with ``theta = a @ q``.
+    root_compliance : float
+        Torsional spring at the clamp in series with the beam [rad/(N m)] (0: rigid), see
+        :func:`solve_amm_modes`.
 
     Returns
     -------
@@ -386,6 +448,7 @@ def amm_model(
         hub_inertia=hub_inertia,
         tip_mass=tip_mass,
         tip_inertia=tip_inertia,
+        root_compliance=root_compliance,
     )
     L = length_m
     n = len(modes.beta_L)
@@ -400,7 +463,7 @@ def amm_model(
         M = np.eye(nd)
         K = np.diag(np.concatenate([[0.0], w2]))
         D = np.diag(np.concatenate([[0.0], damp]))
-        a = dphi_end[0].copy()
+        a = modes.hub_angles.copy()
         tip_pos = phi_end[1].copy()
         tip_def = tip_pos - L * a
         rigid = np.zeros(nd)
@@ -527,9 +590,12 @@ def _hermite(sigma: FloatArray, l: float, derivative: int) -> FloatArray:  # noq
     raise BeamError(f"derivative must be 0, 1 or 2, got {derivative}")
 
 
-def _fem_deflection_matrix(n: int, L: float, x: FloatArray, derivative: int) -> FloatArray:
+def _fem_deflection_matrix(
+    n: int, L: float, x: FloatArray, derivative: int, *, root_spring: bool = False
+) -> FloatArray:
     l = L / n  # noqa: E741
-    nd = 1 + 2 * n
+    off = 1 if root_spring else 0  # s_1 (root slope) is coordinate 1 with a root spring
+    nd = 1 + 2 * n + off
     out = np.zeros((len(x), nd))
     elem = np.minimum((x / l).astype(int), n - 1)  # 0-based element
     sigma = x / l - elem
@@ -539,8 +605,10 @@ def _fem_deflection_matrix(n: int, L: float, x: FloatArray, derivative: int) -> 
         for k in range(4):
             node = e + (k // 2)  # 0-based node index; node 0 is the clamped root
             if node == 0:
+                if off and k % 2 == 1:
+                    out[p, 1] += H[p, k]
                 continue
-            out[p, 1 + 2 * (node - 1) + (k % 2)] += H[p, k]
+            out[p, 1 + off + 2 * (node - 1) + (k % 2)] += H[p, k]
     return out
 
 
@@ -557,6 +625,7 @@ def fem_model(
     rayleigh_alpha: float,
     rayleigh_beta: float,
     hub_friction: float = 0.0,
+    root_compliance: float = 0.0,
 ) -> BeamModel:
     """Finite-element model of the slewing link (eq. 3.22-3.38).
 
@@ -579,6 +648,10 @@ def fem_model(
         alpha [1/s], beta [s].
     hub_friction : float
         Viscous hub friction [N m s/rad].
+    root_compliance : float
+        Torsional spring at the clamp in series with the beam [rad/(N m)]; when > 0 the root
+        slope ``s_1`` becomes coordinate 1 with stiffness ``1 / c`` (0: rigid clamp,
+        ``s_1 = 0``).
 
     Returns
     -------
@@ -588,16 +661,27 @@ def fem_model(
         raise BeamError(f"n_elements must be an integer >= 1, got {n_elements!r}")
     if boundary not in ("hub", "clamped"):
         raise BeamError(f"boundary must be 'hub' or 'clamped', got {boundary!r}")
+    if not (np.isfinite(root_compliance) and root_compliance >= 0.0):
+        raise BeamError(f"root_compliance must be finite and >= 0, got {root_compliance!r}")
     n = int(n_elements)
     L = length_m
     l = L / n  # noqa: E741
-    nd = 1 + 2 * n
+    off = 1 if root_compliance > 0.0 else 0
+    nd = 1 + 2 * n + off
     M = np.zeros((nd, nd))
     K = np.zeros((nd, nd))
     for i in range(1, n + 1):
         Me, Ke = fem_element_matrices(i, l, rho_A, EI)
-        idx = [0, 1 + 2 * (i - 2), 2 + 2 * (i - 2), 1 + 2 * (i - 1), 2 + 2 * (i - 1)]
-        keep = [0, 3, 4] if i == 1 else [0, 1, 2, 3, 4]
+        idx = [
+            0,
+            off + 1 + 2 * (i - 2),
+            off + 2 + 2 * (i - 2),
+            off + 1 + 2 * (i - 1),
+            off + 2 + 2 * (i - 1),
+        ]
+        if i == 1:
+            idx[2] = 1  # s_1 (only used with a root spring)
+        keep = ([0, 2, 3, 4] if off else [0, 3, 4]) if i == 1 else [0, 1, 2, 3, 4]
         for a_ in keep:
             for b_ in keep:
                 M[idx[a_], idx[b_]] += Me[a_, b_]
@@ -610,6 +694,8 @@ def fem_model(
     M[st, 0] += tip_inertia
     M[vt, vt] += tip_mass
     M[st, st] += tip_inertia
+    if off:
+        K[1, 1] += 1.0 / root_compliance
     a = np.zeros(nd)
     a[0] = 1.0
     D = rayleigh_alpha * M + rayleigh_beta * K + hub_friction * np.outer(a, a)
@@ -620,7 +706,11 @@ def fem_model(
         w2 = _generalized_eigvals(K[1:, 1:], M[1:, 1:])
     else:
         w2 = _generalized_eigvals(K, M)[1:]
-    names = ("theta", *[f"{kind}{k}" for k in range(2, n + 2) for kind in ("v", "s")])
+    names = (
+        "theta",
+        *(("s1",) if off else ()),
+        *[f"{kind}{k}" for k in range(2, n + 2) for kind in ("v", "s")],
+    )
     return BeamModel(
         model="fem",
         boundary=boundary,
@@ -638,9 +728,30 @@ def fem_model(
         beta_L=None,
         length_m=L,
         _fem_elements=n,
+        _fem_root_spring=bool(off),
     )
 
 
 def _generalized_eigvals(K: FloatArray, M: FloatArray) -> FloatArray:
     """Sorted eigenvalues omega^2 of ``K v = omega^2 M v`` (M symmetric positive definite)."""
     return np.sort(eigh(K, M, eigvals_only=True))
+
+
+def static_tip_stiffness(beam: BeamModel) -> float:
+    """Return the static hub-to-tip stiffness of a beam model, ``F L^2 / y(L)`` [N m/rad].
+
+    The hub is held (``theta = 0``, a Lagrange multiplier on ``hub_angle_map``) and a
+    transverse force ``F`` acts at the tip; ``y(L)`` is the tip deflection relative to the hub's
+    line. For a cantilever this is ``3 EI / L``; a root spring of compliance c in series gives
+    ``1 / (L / (3 EI) + c)``. Exact for the FEM (cubic elements, any number); the AMM converges
+    with the number of modes.
+    """
+    a = beam.hub_angle_map
+    n = beam.ndof
+    kkt = np.zeros((n + 1, n + 1))
+    kkt[:n, :n] = beam.K
+    kkt[:n, n] = a
+    kkt[n, :n] = a
+    rhs = np.concatenate([beam.tip_force_input, [0.0]])
+    q = np.linalg.solve(kkt, rhs)[:n]
+    return float(beam.length_m**2 / (beam.tip_deflection_map @ q))

@@ -9,7 +9,8 @@ Drive selection (``ModelConfig.drive``):
 
 * ``"torque"``: input = hub torque [N m]; mechanical states only (the thesis' bang-bang test).
 * ``"voltage"``: input = armature voltage u [V]; eq. 3.1
-  ``L_a di/dt = u - R_a i - K_b N_r theta_dot``, hub torque ``N_r K_t i`` (eq. 3.6).
+  ``L_a di/dt = u - R_a i - K_b N_r theta_dot``, hub torque ``eta N_r K_t i`` (eq. 3.6 with the
+  harmonic drive's torque efficiency ``eta = motor.gear_efficiency``; Quanser: 0.75).
 * ``"current"``: input = current reference i_ref [A] of the linear current amplifier (Table
   3.4). Its analog loop is modelled inside the continuous model:
   ``v_a = K_c (i_ref - i) + v_int``, ``dv_int/dt = K_i (i_ref - i)`` with
@@ -104,6 +105,9 @@ class ContinuousModel:
     A : ndarray, shape (n, n)
     B : ndarray, shape (n,)
         Input column for the scalar drive (units of ``config.drive``).
+    B_hub_torque : ndarray, shape (n,)
+        Input column of an external torque on the hub [N m] (``M^-1 a`` in the rate rows): how
+        the plant applies Coulomb friction.
     state_names : tuple of str, length n
     ndof : int
         Number of generalized coordinates; ``q = x[:ndof]``, ``q_dot = x[ndof:2*ndof]``.
@@ -113,7 +117,8 @@ class ContinuousModel:
     current_row : ndarray, shape (n,)
         ``i_a = row @ x`` [A] (all zeros for the torque drive).
     torque_per_amp : float
-        ``N_r K_t`` [N m / A].
+        ``eta N_r K_t`` [N m / A] (``eta = motor.gear_efficiency``, the drive's torque
+        efficiency).
     back_emf_v_s : float
         ``K_b N_r`` [V s / rad] at the hub.
     current_loop_kc, current_loop_ki : float
@@ -125,6 +130,7 @@ class ContinuousModel:
     beam: BeamModel
     A: FloatArray
     B: FloatArray
+    B_hub_torque: FloatArray
     state_names: tuple[str, ...]
     ndof: int
     hub_angle_row: FloatArray
@@ -187,12 +193,16 @@ class DiscreteModel:
         Sample period [s].
     Phi : ndarray, shape (n, n)
     Gamma : ndarray, shape (n,)
+    Gamma_hub_torque : ndarray, shape (n,)
+        Exact response over one period to a unit hub torque held over it (``B_hub_torque``
+        discretized with the same matrix exponential).
     """
 
     continuous: ContinuousModel
     dt_s: float
     Phi: FloatArray
     Gamma: FloatArray
+    Gamma_hub_torque: FloatArray
 
 
 def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
@@ -214,6 +224,7 @@ def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
             tip_inertia=J_p,
             modal_zeta=params.damping.modal_zeta,
             hub_friction=b_h,
+            root_compliance=link.root_compliance_rad_nm,
         )
     return fem_model(
         config.n_elements,
@@ -227,6 +238,7 @@ def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
         rayleigh_alpha=params.damping.rayleigh_alpha_1_s,
         rayleigh_beta=params.damping.rayleigh_beta_s,
         hub_friction=b_h,
+        root_compliance=link.root_compliance_rad_nm,
     )
 
 
@@ -251,7 +263,7 @@ def build_continuous_model(
     nd = beam.ndof
     motor = params.motor
     La, Ra = motor.armature_inductance_h, motor.armature_resistance_ohm
-    tpa = motor.gear_ratio * motor.torque_constant_nm_a
+    tpa = motor.gear_efficiency * motor.gear_ratio * motor.torque_constant_nm_a
     kbn = motor.gear_ratio * motor.back_emf_constant_v_s_rad
     n_e = {"torque": 0, "voltage": 1, "current": 2}[config.drive]
     n = 2 * nd + n_e
@@ -260,6 +272,8 @@ def build_continuous_model(
     a = beam.hub_angle_map
     A = np.zeros((n, n))
     B = np.zeros(n)
+    B_tau = np.zeros(n)
+    B_tau[nd : 2 * nd] = Minv @ b
     A[:nd, nd : 2 * nd] = np.eye(nd)
     A[nd : 2 * nd, :nd] = -Minv @ beam.K
     A[nd : 2 * nd, nd : 2 * nd] = -Minv @ beam.D
@@ -303,6 +317,7 @@ def build_continuous_model(
         beam=beam,
         A=A,
         B=B,
+        B_hub_torque=B_tau,
         state_names=state_names,
         ndof=nd,
         hub_angle_row=row(a),
@@ -323,8 +338,9 @@ def build_continuous_model(
 def discretize(model: ContinuousModel, dt_s: float) -> DiscreteModel:
     """Exact zero-order-hold discretization at the sample period.
 
-    ``expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, 1]]``: exact for a drive held constant over
-    each period, stable for the stiff electrical pole (explicit Euler is not).
+    ``expm([[A, B, B_tau], [0, 0, 0], [0, 0, 0]] dt) = [[Phi, Gamma, Gamma_tau], [0, 1, 0],
+    [0, 0, 1]]``: exact for a drive (and a hub torque) held constant over each period, stable for
+    the stiff electrical pole (explicit Euler is not).
 
     Parameters
     ----------
@@ -340,10 +356,15 @@ def discretize(model: ContinuousModel, dt_s: float) -> DiscreteModel:
     if not isinstance(dt_s, int | float) or not math.isfinite(dt_s) or dt_s <= 0.0:
         raise ModelError(f"dt_s must be a finite number > 0, got {dt_s!r}")
     n = model.n_states
-    aug = np.zeros((n + 1, n + 1))
+    aug = np.zeros((n + 2, n + 2))
     aug[:n, :n] = model.A
     aug[:n, n] = model.B
+    aug[:n, n + 1] = model.B_hub_torque
     E = expm(aug * float(dt_s))
     return DiscreteModel(
-        continuous=model, dt_s=float(dt_s), Phi=E[:n, :n].copy(), Gamma=E[:n, n].copy()
+        continuous=model,
+        dt_s=float(dt_s),
+        Phi=E[:n, :n].copy(),
+        Gamma=E[:n, n].copy(),
+        Gamma_hub_torque=E[:n, n + 1].copy(),
     )

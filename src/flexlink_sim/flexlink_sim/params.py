@@ -33,6 +33,7 @@ __all__ = [
     "StrainGaugeParams",
     "load_preset",
     "preset_path",
+    "root_compliance_for_stiffness",
 ]
 
 
@@ -42,13 +43,21 @@ class PresetError(ValueError):
 
 @dataclass(frozen=True)
 class LinkParams:
-    """The spring-steel link (Table 3.1, Table 3.3), a uniform Euler-Bernoulli beam."""
+    """The spring-steel link (Table 3.1, Table 3.3), a uniform Euler-Bernoulli beam.
+
+    ``root_compliance_rad_nm`` is a torsional spring at the clamp, in series with the beam
+    (0: rigidly clamped to the hub). It is the calibration parameter of the stiffness: the static
+    hub-to-tip stiffness is ``k = 1 / (L / (3 EI) + c)`` (see :attr:`static_stiffness_nm_rad`),
+    so an identified or measured ``k`` (e.g. 2.5 N m/rad) is set with
+    :func:`root_compliance_for_stiffness` without editing the geometry.
+    """
 
     length_m: float
     width_m: float
     thickness_m: float
     density_kg_m3: float
     youngs_modulus_pa: float
+    root_compliance_rad_nm: float
 
     @property
     def area_moment_m4(self) -> float:
@@ -65,16 +74,63 @@ class LinkParams:
         """Mass per unit length rho A = density * w * T [kg/m] (the thesis' rho, eq. 3.20)."""
         return self.density_kg_m3 * self.width_m * self.thickness_m
 
+    @property
+    def beam_stiffness_nm_rad(self) -> float:
+        """Static hub-to-tip stiffness of the clamped beam alone, ``3 EI / L`` [N m/rad].
+
+        Tip force ``F`` times ``L`` per tip-deflection angle ``y(L) / L`` of a cantilever:
+        ``F L / (F L^2 / (3 EI))``. Equal to Quanser's ``E X T^3 / (4 L)``.
+        """
+        return 3.0 * self.EI / self.length_m
+
+    @property
+    def static_stiffness_nm_rad(self) -> float:
+        """Static hub-to-tip stiffness with the root spring, ``1 / (L/(3 EI) + c)`` [N m/rad]."""
+        return 1.0 / (1.0 / self.beam_stiffness_nm_rad + self.root_compliance_rad_nm)
+
+
+def root_compliance_for_stiffness(stiffness_nm_rad: float, link: LinkParams) -> float:
+    """Root compliance ``c`` [rad/(N m)] that gives the link a static hub-to-tip stiffness.
+
+    ``c = 1 / k - L / (3 EI)``: the torsional spring at the clamp in series with the beam.
+
+    Parameters
+    ----------
+    stiffness_nm_rad : float
+        Wanted static stiffness ``k`` [N m/rad]; at most the beam's own ``3 EI / L``.
+    link : LinkParams
+        The link geometry (its own ``root_compliance_rad_nm`` is ignored).
+
+    Raises
+    ------
+    PresetError
+        If ``k`` is not finite and positive or exceeds ``3 EI / L`` (a series spring can only
+        make the link softer).
+    """
+    k = float(stiffness_nm_rad)
+    k_beam = link.beam_stiffness_nm_rad
+    if not (math.isfinite(k) and 0.0 < k <= k_beam * (1.0 + 1e-12)):
+        raise PresetError(
+            f"stiffness {stiffness_nm_rad!r} N m/rad must be finite, > 0 and <= the beam's "
+            f"3 EI / L = {k_beam:.6g} N m/rad (a root spring in series only softens the link)"
+        )
+    return max(0.0, 1.0 / k - 1.0 / k_beam)
+
 
 @dataclass(frozen=True)
 class MotorParams:
-    """DC motor and harmonic drive (Table 3.2, Table 3.3; eq. 3.1-3.6)."""
+    """DC motor and harmonic drive (Table 3.2, Table 3.3; eq. 3.1-3.6).
+
+    ``gear_efficiency`` is the harmonic drive's torque efficiency: hub torque
+    ``eta N_r K_t i_a`` (Quanser: ``Ktg = 0.75 Kt N``); the back EMF is ``K_b N_r theta_dot``.
+    """
 
     armature_resistance_ohm: float
     armature_inductance_h: float
     torque_constant_nm_a: float
     back_emf_constant_v_s_rad: float
     gear_ratio: float
+    gear_efficiency: float
     rotor_inertia_kg_m2: float
     max_continuous_current_a: float
     mechanical_time_constant_s: float
@@ -82,18 +138,45 @@ class MotorParams:
 
 @dataclass(frozen=True)
 class HubParams:
-    """Hub: drive mounting bracket inertia and friction (Table 3.3)."""
+    """Hub: drive mounting bracket inertia and friction (Table 3.3).
+
+    Attributes
+    ----------
+    bracket_inertia_kg_m2 : float
+        Drive mounting bracket (fixture) inertia [kg m^2].
+    viscous_friction_nm_s_rad : float
+        Viscous friction at the drive output, ``-b theta_dot`` [N m s/rad] (linear, in D).
+    coulomb_friction_nm : float
+        Coulomb (dry) friction of the drive, ``|tau_f| <= F_c`` [N m]: a stuck hub stays stuck
+        while the other torques need less than ``F_c`` to hold it (stick/slip rule per tick in
+        :meth:`flexlink_sim.plant.Plant.step`, docs/model.md).
+    torsional_stiffness_nm_rad : float
+        Table 3.3's value, kept as the source; not used by the models (the link's stiffness
+        follows from its geometry and ``link.root_compliance_rad_nm``).
+    """
 
     bracket_inertia_kg_m2: float
     viscous_friction_nm_s_rad: float
+    coulomb_friction_nm: float
     torsional_stiffness_nm_rad: float
 
 
 @dataclass(frozen=True)
 class PayloadParams:
-    """Tip payload: the source value of Table 3.3 and the derived tip mass and inertia."""
+    """Tip payload: the source value of Table 3.3 and the derived tip mass and inertia.
+
+    ``compound_inertia_reading`` says what ``compound_inertia_kg_m2`` (Table 3.3's "moment of
+    inertia of compounded end effector system", Quanser's J12 / J22) is taken to be, and so how
+    the tip mass and inertia follow from it (checked when loading):
+
+    * ``link_and_end_effector`` (the thesis presets): link plus end effector about the hub,
+      ``J_ee = rho_A L^3 / 3 + m_p L^2 + J_p``;
+    * ``end_effector`` (the rig presets, Quanser's ``J22 = M22 (a^2 + b^2) / 12 + M22 L^2``):
+      the end effector alone about the hub, ``J_ee = m_p L^2 + J_p``.
+    """
 
     compound_inertia_kg_m2: float
+    compound_inertia_reading: str
     tip_mass_kg: float
     tip_inertia_kg_m2: float
 
@@ -232,6 +315,7 @@ _POSITIVE = {
         "torque_constant_nm_a",
         "back_emf_constant_v_s_rad",
         "gear_ratio",
+        "gear_efficiency",
         "max_continuous_current_a",
         "mechanical_time_constant_s",
     },
@@ -256,7 +340,10 @@ _POSITIVE = {
     },
 }
 _SIGNED = {"limits": {"low_rad", "high_rad"}}
-_CHOICES = {("encoder", "quantization"): ("floor", "round")}
+_CHOICES = {
+    ("encoder", "quantization"): ("floor", "round"),
+    ("payload", "compound_inertia_reading"): ("link_and_end_effector", "end_effector"),
+}
 
 _SECTIONS: dict[str, type] = {
     "link": LinkParams,
@@ -435,12 +522,28 @@ def _check_consistency(p: PlantParams, path: Path) -> None:
             "shaft, section 3.3.2)"
         )
     # The derived equivalent tip mass must follow from its documented source (docs/model.md).
-    # The derived equivalent tip mass must follow from its documented source (docs/model.md).
+    if p.motor.gear_efficiency > 1.0:
+        raise PresetError(
+            f"{path}: field 'motor.gear_efficiency' must be in (0, 1], "
+            f"got {p.motor.gear_efficiency}"
+        )
     pay = p.payload
     if pay.compound_inertia_kg_m2 > 0.0:
-        derived = (pay.compound_inertia_kg_m2 - p.link.rho_A * L**3 / 3.0) / L**2
-        if abs(pay.tip_mass_kg - derived) > 1e-3 * max(abs(derived), 1e-9):
-            raise PresetError(
-                f"{path}: field 'payload.tip_mass_kg' = {pay.tip_mass_kg} does not follow from "
-                f"payload.compound_inertia_kg_m2: (J_ee - rho_A L^3/3)/L^2 = {derived:.6g} kg"
-            )
+        if pay.compound_inertia_reading == "link_and_end_effector":
+            derived = (
+                pay.compound_inertia_kg_m2 - p.link.rho_A * L**3 / 3.0 - pay.tip_inertia_kg_m2
+            ) / L**2
+            if abs(pay.tip_mass_kg - derived) > 1e-3 * max(abs(derived), 1e-9):
+                raise PresetError(
+                    f"{path}: field 'payload.tip_mass_kg' = {pay.tip_mass_kg} does not follow "
+                    "from payload.compound_inertia_kg_m2 (link and end effector): "
+                    f"(J_ee - rho_A L^3/3 - J_p)/L^2 = {derived:.6g} kg"
+                )
+        else:
+            derived = pay.compound_inertia_kg_m2 - pay.tip_mass_kg * L**2
+            if abs(pay.tip_inertia_kg_m2 - derived) > 1e-3 * max(abs(derived), 1e-12):
+                raise PresetError(
+                    f"{path}: field 'payload.tip_inertia_kg_m2' = {pay.tip_inertia_kg_m2} does "
+                    "not follow from payload.compound_inertia_kg_m2 (end effector alone): "
+                    f"J_ee - m_p L^2 = {derived:.6g} kg m^2"
+                )

@@ -6,6 +6,14 @@ constant (zero-order hold), then applies the nonlinear parts a real arm has:
 * current drive: voltage compliance of the amplifier, evaluated once per tick: the current
   reference is clipped so that ``R_a i_ref + K_b N_r theta_dot`` (theta_dot at the start of the
   tick) stays within ``+-amplifier.max_voltage_v``;
+* Coulomb friction of the drive (``hub.coulomb_friction_nm`` = F_c > 0), a stick/slip rule
+  per tick (:func:`coulomb_stick_slip`): the friction torque ``tau_f`` is held over the tick like
+  the drive and chosen so that ``|tau_f| <= F_c`` and ``tau_f`` opposes the hub rate at the
+  tick's end, ``w = w_0 + g tau_f`` (``w_0`` the end rate without friction, ``g`` the end rate
+  per unit hub torque of the exact discretization): ``tau_f = clip(-w_0 / g, -F_c, F_c)``. When
+  ``|w_0| <= g F_c`` the hub sticks (ends the tick at rest) and stays stuck while the other
+  torques need less than F_c; otherwise it slips against F_c. This is the implicit
+  (time-stepping) treatment of the set-valued friction law, so it does not chatter at 1 kHz;
 * hard stops / limit switches at ``limits.low_rad`` / ``limits.high_rad``: a hub that reaches a
   stop is held there, inelastically: the hub-rate component is removed with the impulse
   projection ``dq_dot = -M^-1 a (a^T q_dot) / (a^T M^-1 a)`` (``a = d theta / d q``) and the
@@ -35,7 +43,7 @@ from flexlink_sim.model import (
 )
 from flexlink_sim.params import PlantParams
 
-__all__ = ["GroundTruth", "Plant", "PlantError", "SensorReadings"]
+__all__ = ["GroundTruth", "Plant", "PlantError", "SensorReadings", "coulomb_stick_slip"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -45,6 +53,33 @@ _STOP_TOL_RAD = 1e-12
 
 class PlantError(ValueError):
     """Bad plant input: wrong shape, NaN/inf drive or state, initial angle beyond a stop."""
+
+
+def coulomb_stick_slip(
+    free_rate_rad_s: FloatArray, rate_per_torque: float, coulomb_nm: float
+) -> FloatArray:
+    """Coulomb friction torque held over one tick, by the stick/slip rule [N m].
+
+    Solves ``w = w_0 + g tau``, ``tau in -F_c Sign(w)`` (the friction law at the tick's end):
+    ``tau = clip(-w_0 / g, -F_c, F_c)``. ``|w_0| <= g F_c``: stick, ``w = 0``; otherwise slip,
+    ``tau = -F_c sign(w_0)``.
+
+    Parameters
+    ----------
+    free_rate_rad_s : ndarray, shape (B,)
+        ``w_0``: hub rate at the end of the tick without friction [rad/s].
+    rate_per_torque : float
+        ``g > 0``: hub rate at the end of the tick per unit hub torque held over it
+        [rad/s per N m] (``hub_rate_row @ DiscreteModel.Gamma_hub_torque``).
+    coulomb_nm : float
+        ``F_c >= 0`` [N m].
+
+    Returns
+    -------
+    ndarray, shape (B,)
+        ``tau`` [N m].
+    """
+    return np.clip(-free_rate_rad_s / rate_per_torque, -coulomb_nm, coulomb_nm)
 
 
 @dataclass(frozen=True)
@@ -134,6 +169,8 @@ class Plant:
     discrete : DiscreteModel
     compliance_limited : ndarray of bool, shape (B,)
         Current drive: the last :meth:`step` clipped the reference at the voltage compliance.
+    friction_torque_nm : ndarray, shape (B,)
+        Coulomb friction torque of the last :meth:`step` [N m] (zeros when F_c = 0).
     """
 
     def __init__(
@@ -224,6 +261,12 @@ class Plant:
             params.amplifier.max_voltage_v / mot.armature_resistance_ohm if self._current else 0.0
         )
         self.compliance_limited = np.zeros(self.batch, dtype=bool)
+        # Coulomb friction (stick/slip per tick): end rate per unit hub torque
+        self._coulomb = params.hub.coulomb_friction_nm
+        self._Gamma_tau = self.discrete.Gamma_hub_torque.copy()
+        self._g_tau = float(self._Gamma_tau @ m.hub_rate_row)
+        self._gamma_tau_theta = float(self._Gamma_tau @ m.hub_angle_row)
+        self.friction_torque_nm = np.zeros(self.batch)
 
     # -----------------------------------------------------------------------------------------
     def initial_state(self, hub_angle_rad: float | FloatArray = 0.0) -> FloatArray:
@@ -275,7 +318,7 @@ class Plant:
         # one product gives Phi x, the back-EMF current (K_b N_r theta_dot / R_a) and theta
         # of Phi x: the hot path for B = 1 then works on Python floats.
         xr = x @ self._W
-        if self.batch == 1:
+        if self.batch == 1 and self._coulomb == 0.0:
             dv = float(drive[0]) if drive.__class__ is np.ndarray and drive.shape == (1,) else None
             if dv is None:
                 dv = float(self._drive_array(drive)[0])
@@ -304,7 +347,10 @@ class Plant:
         return self._step_batch(x, d, xr)
 
     def _step_batch(self, x: FloatArray, d: FloatArray, xr: FloatArray | None = None) -> FloatArray:
-        """Unchecked batch step (B > 1): ``x`` (B, n) and a finite drive ``d`` (B,).
+        """Unchecked batch step: ``x`` (B, n) and a finite drive ``d`` (B,).
+
+        Used for B > 1, and for B = 1 when the preset has Coulomb friction (one implementation
+        of the stick/slip rule for every batch size).
 
         ``xr`` is ``x @ self._W`` when the caller has it. The one implementation behind
         :meth:`step` for B > 1 and the episode loop of ``flexlink_control.episode``.
@@ -322,6 +368,11 @@ class Plant:
         x_next += xr[:, :n]
         theta_b = d * self._gamma_theta
         theta_b += xr[:, n + 1]
+        if self._coulomb > 0.0:
+            tau = coulomb_stick_slip(x_next @ self._rate_row, self._g_tau, self._coulomb)
+            x_next += tau[:, None] * self._Gamma_tau
+            theta_b += tau * self._gamma_tau_theta
+            self.friction_torque_nm[:] = tau
         over = theta_b > self._high
         under = theta_b < self._low
         if (over | under).any():
@@ -523,4 +574,5 @@ class Plant:
         new._shape = (new.batch, self.n_states)
         new._rng = None
         new.compliance_limited = np.zeros(new.batch, dtype=bool)
+        new.friction_torque_nm = np.zeros(new.batch)
         return new

@@ -42,7 +42,12 @@ def modes_report(
     """Return the ``flexlink modes --json`` document (SI units).
 
     ``hub_inertia`` is J_h of eq. 3.5 (it enters the hub boundary; the clamped boundary fixes
-    theta so J_h does not affect its frequencies).
+    theta so J_h does not affect its frequencies). The other keys are the parameters the model
+    used: ``source`` (the preset file), ``width``, ``thickness``, ``youngs_modulus``,
+    ``root_compliance`` [rad/(N m)], ``beam_stiffness`` (3EI/L) and ``static_stiffness`` (with
+    the root spring) [N m/rad], ``hub_viscous_friction`` [N m s/rad], ``hub_coulomb_friction``
+    [N m], ``modal_zeta``, ``gear_ratio``, ``gear_efficiency``, ``encoder_counts_per_rev`` (per
+    hub revolution) and ``encoder_resolution`` [rad].
     """
     params = load_preset(preset)
     try:
@@ -69,6 +74,21 @@ def modes_report(
         "hub_inertia": params.hub_inertia_kg_m2,
         "tip_mass": params.payload.tip_mass_kg if payload else 0.0,
         "tip_inertia": params.payload.tip_inertia_kg_m2 if payload else 0.0,
+        # every other parameter the model used (SI units; docs/model.md)
+        "source": params.source,
+        "width": link.width_m,
+        "thickness": link.thickness_m,
+        "youngs_modulus": link.youngs_modulus_pa,
+        "root_compliance": link.root_compliance_rad_nm,
+        "beam_stiffness": link.beam_stiffness_nm_rad,
+        "static_stiffness": link.static_stiffness_nm_rad,
+        "hub_viscous_friction": params.hub.viscous_friction_nm_s_rad,
+        "hub_coulomb_friction": params.hub.coulomb_friction_nm,
+        "modal_zeta": params.damping.modal_zeta,
+        "gear_ratio": params.motor.gear_ratio,
+        "gear_efficiency": params.motor.gear_efficiency,
+        "encoder_counts_per_rev": params.encoder.counts_per_rev,
+        "encoder_resolution": params.encoder.resolution_rad,
     }
     if model == "amm":
         report["n_modes"] = n_modes
@@ -102,6 +122,12 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"J_h = {report['hub_inertia']:.6g} kg m^2   m_p = {report['tip_mass']:.6g} kg   "
         f"J_p = {report['tip_inertia']:.6g} kg m^2"
+    )
+    print(
+        f"static stiffness {report['static_stiffness']:.6g} N m/rad (3EI/L "
+        f"{report['beam_stiffness']:.6g}, root compliance {report['root_compliance']:.6g} "
+        f"rad/(N m))   zeta {report['modal_zeta']:g}   hub friction "
+        f"{report['hub_viscous_friction']:g} N m s/rad, {report['hub_coulomb_friction']:g} N m"
     )
     header = f"{'mode':>4}  {'f [Hz]':>14}"
     if "beta_L" in report:
