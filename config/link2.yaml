@@ -41,9 +41,7 @@ payload:
   tip_inertia_kg_m2: 0.0             # ASSUMED: J_p = 0 (point mass at the tip)
 
 damping:
-  modal_zeta: 0.02                   # ASSUMED: modal damping ratio of the flexible AMM modes
-  rayleigh_alpha_1_s: 0.0            # ASSUMED: FEM C = alpha M + beta K; alpha = 0 (alpha M would damp the rigid hub mode)
-  rayleigh_beta_s: 4.1519e-4         # ASSUMED: beta = 2 zeta / omega_1, zeta = 0.02, omega_1 = 2 pi 15.333 Hz (first flexible mode, AMM hub model, payload)
+  modal_zeta: 0.02                   # ASSUMED: damping ratio of every flexible mode, AMM and FEM alike (modal damping)
 
 encoder:
   # Section 3.3.2: "The optical encoder is mounted on the shaft of the motor" and "Both optical encoder and

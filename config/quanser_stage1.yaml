@@ -43,8 +43,6 @@ payload:
 
 damping:
   modal_zeta: 0.02                   # ASSUMED (Q: B12 = 0, "neglected")
-  rayleigh_alpha_1_s: 0.0            # ASSUMED (FEM, C = alpha M + beta K)
-  rayleigh_beta_s: 1.0e-3            # ASSUMED placeholder, replaced by modal damping
 
 encoder:
   lines_per_rev: 1024                # thesis 3.3.2; Q: 2 pi / (4 x 1024) rad per count before the gear

@@ -53,8 +53,6 @@ damping:
   modal_zeta: 0.02                   # ASSUMED: structural damping of the spring-steel link, every flexible mode. Q's B22 =
                                      # 0.085608 N m s/rad (impulse test) is the damper of its lumped spring: B22/(2 sqrt(Ks2 J22))
                                      # = 0.20 for that one mode; not a property of our beam's modes (identification calibrates it)
-  rayleigh_alpha_1_s: 0.0            # ASSUMED (FEM, C = alpha M + beta K)
-  rayleigh_beta_s: 1.0e-3            # ASSUMED placeholder, replaced by modal damping
 
 encoder:
   lines_per_rev: 1024                # thesis 3.3.2; Q's sensor configuration: 2 pi / (4 x 1024) rad per count before the gear

@@ -171,8 +171,7 @@ def test_fem_converges_at_order_h4() -> None:
             hub_inertia=0.0,
             tip_mass=0.0,
             tip_inertia=0.0,
-            rayleigh_alpha=0.0,
-            rayleigh_beta=0.0,
+            modal_zeta=0.0,
             **UNIT,
         ).frequencies_hz[:3]
         errors.append(np.abs(2 * np.pi * f - exact) / exact)
@@ -194,7 +193,7 @@ def test_fem_agrees_with_amm_with_payload(boundary: str) -> None:
         "tip_inertia": 1e-5,
     }
     amm = amm_model(3, boundary, modal_zeta=0.0, **kw)  # type: ignore[arg-type]
-    fem = fem_model(24, boundary, rayleigh_alpha=0.0, rayleigh_beta=0.0, **kw)  # type: ignore[arg-type]
+    fem = fem_model(24, boundary, modal_zeta=0.0, **kw)  # type: ignore[arg-type]
     np.testing.assert_allclose(fem.frequencies_hz[:3], amm.frequencies_hz, rtol=1e-5)
 
 
@@ -229,7 +228,7 @@ def test_static_tip_force() -> None:
         "tip_inertia": 0.0,
     }
     for n in (1, 2, 5):
-        fem = fem_model(n, "clamped", rayleigh_alpha=0.0, rayleigh_beta=0.0, **common)
+        fem = fem_model(n, "clamped", modal_zeta=0.0, **common)
         q = np.linalg.solve(fem.K[1:, 1:], F * fem.tip_force_input[1:])
         assert fem.tip_deflection_map[1:] @ q == pytest.approx(exact, rel=1e-12)
         # curvature at the root is exact too (cubic solution): y''(0) = F L / EI

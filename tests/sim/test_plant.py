@@ -32,9 +32,7 @@ def link2() -> PlantParams:
 def _undamped(p: PlantParams, **motor: float) -> PlantParams:
     return dataclasses.replace(
         p,
-        damping=dataclasses.replace(
-            p.damping, modal_zeta=0.0, rayleigh_alpha_1_s=0.0, rayleigh_beta_s=0.0
-        ),
+        damping=dataclasses.replace(p.damping, modal_zeta=0.0),
         hub=dataclasses.replace(p.hub, viscous_friction_nm_s_rad=0.0),
         motor=dataclasses.replace(p.motor, **motor),
     )
@@ -141,13 +139,26 @@ def test_damping_dissipates(link2: PlantParams) -> None:
     assert float(m.energy(x[0])) < 0.2 * e0
 
 
-def test_fem_rayleigh_beta_gives_two_percent_on_first_mode(link2: PlantParams) -> None:
-    m = build_continuous_model(link2, ModelConfig(model="fem", n_elements=8, drive="torque"))
-    eig = np.linalg.eigvals(m.A)
-    osc = eig[np.abs(eig.imag) > 1.0]
-    first = osc[np.argmin(np.abs(osc))]
-    zeta = -first.real / abs(first)
-    assert zeta == pytest.approx(0.02, rel=0.02)
+def _flexible_zetas(m: object, n: int = 2) -> np.ndarray:
+    """Damping ratios of the n lowest oscillatory pole pairs of a continuous model."""
+    eig = np.linalg.eigvals(m.A)  # type: ignore[attr-defined]
+    osc = eig[eig.imag > 1.0]
+    osc = osc[np.argsort(np.abs(osc))][:n]
+    return -osc.real / np.abs(osc)
+
+
+@pytest.mark.parametrize("preset", ["link1", "link2", "quanser_stage1", "quanser_stage2"])
+@pytest.mark.parametrize("elements", [1, 8])
+def test_amm_and_fem_give_the_flexible_modes_the_same_damping(preset: str, elements: int) -> None:
+    """One damping model: modal zeta on every flexible mode of each model's own modes."""
+    p = load_preset(preset)
+    amm = build_continuous_model(p, ModelConfig(model="amm", n_modes=2, drive="torque"))
+    fem = build_continuous_model(p, ModelConfig(model="fem", n_elements=elements, drive="torque"))
+    z_amm, z_fem = _flexible_zetas(amm), _flexible_zetas(fem)
+    np.testing.assert_allclose(z_fem, z_amm, rtol=0.10)
+    if p.hub.viscous_friction_nm_s_rad == 0.0:  # the structural ratio itself
+        np.testing.assert_allclose(z_amm, p.damping.modal_zeta, rtol=1e-9)
+        np.testing.assert_allclose(z_fem, p.damping.modal_zeta, rtol=1e-9)
 
 
 def test_batch_rows_are_independent_and_equal_to_single(link2: PlantParams) -> None:

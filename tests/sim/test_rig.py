@@ -131,9 +131,6 @@ def test_viscous_hub_friction_enters_both_models_the_same_way() -> None:
     """With B21 = 1.5 N m s/rad (and no structural damping) AMM and FEM have the same poles."""
     p = load_preset("quanser_stage2")
     p = dataclasses.replace(p, damping=dataclasses.replace(p.damping, modal_zeta=0.0))
-    p = dataclasses.replace(
-        p, damping=dataclasses.replace(p.damping, rayleigh_alpha_1_s=0.0, rayleigh_beta_s=0.0)
-    )
 
     def poles(model: str, **kw: int) -> np.ndarray:
         m = build_continuous_model(p, ModelConfig(model=model, drive="torque", **kw))  # type: ignore[arg-type]
@@ -223,8 +220,7 @@ def test_fem_root_spring_coordinates() -> None:
         hub_inertia=p.hub_inertia_kg_m2,
         tip_mass=0.0,
         tip_inertia=0.0,
-        rayleigh_alpha=0.0,
-        rayleigh_beta=0.0,
+        modal_zeta=0.0,
         root_compliance=0.1,
     )
     assert beam.coordinate_names == ("theta", "s1", "v2", "s2", "v3", "s3")

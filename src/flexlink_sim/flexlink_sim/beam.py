@@ -30,6 +30,7 @@ __all__ = [
     "amm_model",
     "fem_element_matrices",
     "fem_model",
+    "modal_damping",
     "solve_amm_modes",
     "static_tip_stiffness",
 ]
@@ -622,8 +623,7 @@ def fem_model(
     hub_inertia: float,
     tip_mass: float,
     tip_inertia: float,
-    rayleigh_alpha: float,
-    rayleigh_beta: float,
+    modal_zeta: float,
     hub_friction: float = 0.0,
     root_compliance: float = 0.0,
 ) -> BeamModel:
@@ -632,8 +632,12 @@ def fem_model(
     Coordinates ``[theta, v_2, s_2, ..., v_{n+1}, s_{n+1}]`` (root clamped in the rotating frame,
     ``v_1 = s_1 = 0``); ``J_h`` added to ``M[0, 0]``; tip mass and inertia couple to theta
     (``M[0,0] += m_p L^2 + J_p``, ``M[0, v_tip] += m_p L``, ``M[0, s_tip] += J_p``,
-    ``M[v_tip, v_tip] += m_p``, ``M[s_tip, s_tip] += J_p``). Damping eq. 3.37:
-    ``C = alpha M + beta K`` plus hub friction.
+    ``M[v_tip, v_tip] += m_p``, ``M[s_tip, s_tip] += J_p``). Damping: modal, built from the
+    model's own modes (the same model as the AMM's, in place of eq. 3.37's Rayleigh
+    ``alpha M + beta K``): with the mass-normalized modes ``Phi`` of the free (hub) system,
+    ``K Phi = M Phi Omega^2``, ``Phi^T M Phi = I``, ``C = M Phi_f diag(2 zeta omega_f)
+    Phi_f^T M`` over the flexible modes (the rigid mode undamped), so every flexible mode has
+    the ratio ``zeta``; plus hub friction ``b a a^T``.
 
     Parameters
     ----------
@@ -644,8 +648,8 @@ def fem_model(
         ``hub`` = theta free (frequencies of the whole system without the rigid zero).
     length_m, EI, rho_A, hub_inertia, tip_mass, tip_inertia : float
         SI values.
-    rayleigh_alpha, rayleigh_beta : float
-        alpha [1/s], beta [s].
+    modal_zeta : float
+        Damping ratio of every flexible mode (as :func:`amm_model`).
     hub_friction : float
         Viscous hub friction [N m s/rad].
     root_compliance : float
@@ -698,7 +702,7 @@ def fem_model(
         K[1, 1] += 1.0 / root_compliance
     a = np.zeros(nd)
     a[0] = 1.0
-    D = rayleigh_alpha * M + rayleigh_beta * K + hub_friction * np.outer(a, a)
+    D = modal_damping(M, K, modal_zeta) + hub_friction * np.outer(a, a)
     tip_def = np.zeros(nd)
     tip_def[vt] = 1.0
     tip_pos = tip_def + L * a
@@ -730,6 +734,35 @@ def fem_model(
         _fem_elements=n,
         _fem_root_spring=bool(off),
     )
+
+
+def modal_damping(M: FloatArray, K: FloatArray, zeta: float) -> FloatArray:
+    """Damping matrix giving every flexible mode of ``(M, K)`` the ratio ``zeta``.
+
+    ``C = M Phi_f diag(2 zeta omega_f) Phi_f^T M`` with the mass-normalized eigenvectors of
+    ``K phi = omega^2 M phi`` (``Phi^T M Phi = I``, so ``Phi^T C Phi = diag(2 zeta omega)``);
+    modes with ``omega^2 <= 1e-9 max(omega^2)`` (the rigid hub rotation) get no damping.
+
+    Parameters
+    ----------
+    M, K : ndarray, shape (n, n)
+        Symmetric mass (positive definite) and stiffness (positive semi-definite) matrices.
+    zeta : float
+        Modal damping ratio (>= 0).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Symmetric damping matrix.
+    """
+    if zeta == 0.0:
+        return np.zeros_like(M)
+    w2, phi = eigh(K, M)
+    flex = w2 > 1e-9 * max(float(np.max(w2)), 1e-300)
+    w = np.sqrt(w2[flex])
+    Mphi = M @ phi[:, flex]
+    C = (Mphi * (2.0 * zeta * w)) @ Mphi.T
+    return np.asarray(0.5 * (C + C.T))
 
 
 def _generalized_eigvals(K: FloatArray, M: FloatArray) -> FloatArray:

@@ -235,8 +235,7 @@ def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
         hub_inertia=J_h,
         tip_mass=m_p,
         tip_inertia=J_p,
-        rayleigh_alpha=params.damping.rayleigh_alpha_1_s,
-        rayleigh_beta=params.damping.rayleigh_beta_s,
+        modal_zeta=params.damping.modal_zeta,
         hub_friction=b_h,
         root_compliance=link.root_compliance_rad_nm,
     )

@@ -183,11 +183,13 @@ class PayloadParams:
 
 @dataclass(frozen=True)
 class DampingParams:
-    """Structural damping (assumed; the thesis gives none)."""
+    """Structural damping of the link (assumed; the thesis gives none).
+
+    ``modal_zeta`` is the damping ratio of every flexible mode, in the AMM and in the FEM alike
+    (the FEM's modal damping is built from its own modes, :func:`flexlink_sim.beam.modal_damping`).
+    """
 
     modal_zeta: float
-    rayleigh_alpha_1_s: float
-    rayleigh_beta_s: float
 
 
 @dataclass(frozen=True)
