@@ -57,9 +57,15 @@ def _alive(pids: list[int]) -> list[int]:
     return out
 
 
-def _before_flexlink(out: str) -> bool:
-    """Whether a signal hit the interpreter's own start-up, before flexlink's first line ran."""
-    return "init_import_site" in out or ("Traceback" in out and "flexlink" not in out)
+def _before_flexlink(out: str, code: int, sig: int) -> bool:
+    """Whether a signal hit the interpreter's own start-up, before flexlink's first line ran.
+
+    Then Python's own handling applies: killed by the signal before any handler exists
+    (``-sig``, nothing printed), or a KeyboardInterrupt while ``site`` is imported.
+    """
+    if "init_import_site" in out or ("Traceback" in out and "flexlink" not in out):
+        return True
+    return code == -sig and "flexlink" not in out
 
 
 def _one_run(tmp_path: Path, delay_s: float, sig: int) -> tuple[str, float, int, str]:
@@ -113,7 +119,7 @@ def test_a_signal_at_a_random_instant_ends_flexlink_up_cleanly_within_2_s(tmp_pa
         sig = signal.SIGINT if k % 2 == 0 else signal.SIGTERM
         delay = rng.uniform(start_s, run_s)
         phase, took, code, out = _one_run(tmp_path, delay, sig)
-        while phase != "signalled" or _before_flexlink(out):
+        while phase != "signalled" or _before_flexlink(out, code, sig):
             if phase != "signalled":  # the run was faster than the instant: an earlier one
                 assert code in (0, 1), out  # 1: a fault of the episode (a loaded machine)
                 delay = start_s + (delay - start_s) * 0.6
