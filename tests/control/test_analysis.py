@@ -70,23 +70,24 @@ def objects(
     return plant, ctrl, Amplifier(params.amplifier, "current", 1, DT)
 
 
-def probed_one_step_map(plant: Plant, ctrl: Controller, amp: Amplifier) -> np.ndarray:
+def probed_one_step_map(plant: Plant, ctrl: Controller, amp: Amplifier, lag: int = 1) -> np.ndarray:
     """Columns (f(h e_i) - f(0)) / h of one tick of simulate_episode's loop.
 
-    State [x, c, d_prev]: plant, the law's filters, the latched drive.
+    State [x, c, d_1 .. d_lag]: plant, the law's filters, the drives of the last ``lag`` ticks,
+    newest first; the plant applies d_lag (``lag`` 1: the graph's one-tick latch).
     """
     n, nc = plant.n_states, ctrl.state().size
 
     def tick(z: np.ndarray, setpoint: float) -> np.ndarray:
-        x, c, d_prev = z[:n].reshape(1, n), z[n : n + nc], z[n + nc :]
+        x, c, line = z[:n].reshape(1, n), z[n : n + nc], z[n + nc :]
         ctrl.set_state(c)
         r = plant.sense(x)  # the readings the controller gets (quantized at 2^-52 here)
         u = ctrl.step_readings(r.encoder_angle_rad, r.tip_deflection_m, np.array([setpoint]))
         d, _sat = amp.drive_of(u)
-        x_next = plant.step(x, d_prev)  # the one-tick latch: d_{j-1} acts over this tick
-        return np.concatenate([x_next[0], ctrl.state(), d])
+        x_next = plant.step(x, line[-1:])  # d_{j-lag} acts over this tick
+        return np.concatenate([x_next[0], ctrl.state(), d, line[:-1]])
 
-    nz = n + nc + 1
+    nz = n + nc + lag
     h = 1e-4
     base = tick(np.zeros(nz), 0.0)
     return np.column_stack([(tick(h * np.eye(nz)[i], 0.0) - base) / h for i in range(nz)])
@@ -128,6 +129,17 @@ def test_eigenvalues_match_the_simulated_one_step_map(
     assert np.sum(np.abs(ev_p) > 1e-3) == big.size
     rho_a, rho_p = np.max(np.abs(ev_a)), np.max(np.abs(ev_p))
     assert rho_a == pytest.approx(rho_p, abs=1e-9)
+
+
+def test_extra_command_delay_matches_the_probed_map() -> None:
+    plant, ctrl, amp = objects(linear_preset("link1"), GA, limit_v=1e12)
+    probed = probed_one_step_map(plant, ctrl, amp, lag=3)
+    loop = closed_loop(*objects(load_preset("link1"), GA), command_delay_ticks=2)
+    assert loop.delay_ticks == 3
+    np.testing.assert_allclose(loop.A, probed, rtol=0, atol=1e-8 * max(1.0, np.abs(probed).max()))
+    ev_a, ev_p = np.linalg.eigvals(loop.A), np.linalg.eigvals(probed)
+    for lam in ev_a[np.abs(ev_a) > 1e-3]:
+        assert np.min(np.abs(ev_p - lam)) < 1e-9, lam
 
 
 def deflection_growth(preset: str, values: dict[str, Any], seconds: float) -> float:

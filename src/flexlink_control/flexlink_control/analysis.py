@@ -13,7 +13,7 @@ step (no re-derivation):
 * the one-tick command delay of the graph (DESIGN.md "One tick": the drive answering tick j acts
   over [t_{j+1}, t_{j+2})), or none with ``zero_delay=True`` (the offline option).
 
-State of the closed loop: ``z = [x (plant), c (controller), d_prev (delay)]``,
+State of the closed loop: ``z = [x (plant), c (controller), d_prev (delay line)]``,
 ``z_{k+1} = A z_k + b theta_d``. It is the linearization of :func:`flexlink_control.episode.
 simulate_episode`: the nonlinear parts are left out and named where results are reported --
 quantization (encoder counts, ADC), noise, the output clip, the amplifier's current limit and
@@ -79,7 +79,8 @@ class ClosedLoop:
     dt_s : float
         Sample period [s].
     state_names : tuple of str
-        Plant states, then ``ctrl:<name>``, then ``d_prev`` (with the delay).
+        Plant states, then ``ctrl:<name>``, then the delay line ``d_prev_1`` (the drive of
+        the last tick) .. ``d_prev_m`` (the drive the plant applies).
     outputs : dict of str to ndarray (nz,)
         Rows of ``z``: ``hub_angle_rad``, ``tip_deflection_m`` (true y(L)), ``tip_position_m``
         (true), ``measured_tip_deflection_m`` (strain gauge), ``measured_tip_position_m``,
@@ -90,6 +91,8 @@ class ClosedLoop:
         ``L(z)`` at the plant input (drive in, drive out), negative-feedback convention.
     zero_delay : bool
         The drive acts in the tick that computed it (no one-tick delay).
+    delay_ticks : int
+        Ticks from a command to the tick its drive acts in (1 in the graph).
     n_plant, n_controller : int
         Sizes of the plant and controller parts of ``z``.
     rest_per_rad : ndarray, shape (nz,)
@@ -105,6 +108,7 @@ class ClosedLoop:
     command_setpoint: float
     loop: control.StateSpace
     zero_delay: bool
+    delay_ticks: int
     n_plant: int
     n_controller: int
     rest_per_rad: FloatArray
@@ -120,6 +124,7 @@ def closed_loop(
     amplifier: Amplifier,
     *,
     zero_delay: bool = False,
+    command_delay_ticks: int = 0,
     true_tip: bool = False,
     index: int = 0,
 ) -> ClosedLoop:
@@ -135,6 +140,10 @@ def closed_loop(
         Its :attr:`~Amplifier.gain`; mode must match the plant's drive.
     zero_delay : bool
         Leave out the one-tick command delay.
+    command_delay_ticks : int
+        Extra whole ticks of command delay, as ``simulate_episode``'s option of that name (a
+        slower board or link): the plant applies ``d_{j-1-k}`` (``d_{j-k}`` with
+        ``zero_delay``).
     true_tip : bool
         Feed the law the true tip deflection y(L) instead of the strain-gauge reading (a
         what-if no graph runs: the old docs/model.md table analysed this loop).
@@ -161,7 +170,10 @@ def closed_loop(
         R[:, 1] = plant.model.tip_deflection_row
     g = amplifier.gain
     n, nc = plant.n_states, lin.n_states
-    nd = 0 if zero_delay else 1
+    k = command_delay_ticks
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= 1000:
+        raise ControlError(f"command_delay_ticks must be an integer in [0, 1000], got {k!r}")
+    nd = int(k) + (0 if zero_delay else 1)  # the drive applied at tick j is d_{j-nd}
     nz = n + nc + nd
     ix, ic = slice(0, n), slice(n, n + nc)
     # controller: c' = Ac c + Bc[:, :2] R^T x + Bc[:, 2] r ;  u = Cc c + Dc[:2] R^T x + Dc[2] r
@@ -175,24 +187,29 @@ def closed_loop(
     A[ic, ix] = Bx
     A[ic, ic] = lin.A
     b[ic] = lin.B[:, 2]
-    if zero_delay:
+    if nd == 0:
         A[ix, :] += np.outer(Gam, g * u_row)
         b[ix] += Gam * g * lin.D[2]
         drive_row = g * u_row
     else:
-        A[ix, n + nc] = Gam
-        A[n + nc, :] = g * u_row
-        b[n + nc] = g * lin.D[2]
+        # delay line: slot 0 holds d_{k-1} (this tick's drive, next tick), slot nd-1 the
+        # drive the plant applies now, d_{k-nd}
+        first, last = n + nc, n + nc + nd - 1
+        A[ix, last] = Gam
+        A[first, :] = g * u_row
+        b[first] = g * lin.D[2]
+        for i in range(first + 1, last + 1):
+            A[i, i - 1] = 1.0
         drive_row = np.zeros(nz)
-        drive_row[n + nc] = 1.0
+        drive_row[last] = 1.0
     # loop transfer at the plant input: d_in -> plant -> readings -> law -> amplifier (-> delay)
     A_o = A.copy()
     B_o = np.zeros((nz, 1))
-    if zero_delay:
+    if nd == 0:
         A_o[ix, :] -= np.outer(Gam, g * u_row)
         C_o = g * u_row
     else:
-        A_o[ix, n + nc] = 0.0
+        A_o[ix, n + nc + nd - 1] = 0.0
         C_o = drive_row
     B_o[ix, 0] = Gam
     loop = control.ss(A_o, B_o, -C_o.reshape(1, -1), np.zeros((1, 1)), plant.dt_s)
@@ -215,7 +232,7 @@ def closed_loop(
     names = (
         *plant.state_names,
         *(f"ctrl:{s}" for s in lin.state_names),
-        *(() if zero_delay else ("d_prev",)),
+        *(f"d_prev_{i + 1}" for i in range(nd)),
     )
     # rest state per rad: plant at rest at 1 rad, the law's filters as reset() puts them
     rest = np.zeros(nz)
@@ -234,6 +251,7 @@ def closed_loop(
         command_setpoint=float(lin.D[2]),
         loop=loop,
         zero_delay=zero_delay,
+        delay_ticks=nd,
         n_plant=n,
         n_controller=nc,
         rest_per_rad=rest,

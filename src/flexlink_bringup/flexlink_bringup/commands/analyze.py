@@ -60,6 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="leave out the one-tick command delay (the offline option; the graph has it)",
     )
     parser.add_argument(
+        "--delay-ticks",
+        type=int,
+        default=0,
+        metavar="N",
+        help="extra whole ticks of command delay (a slower board; the graph has 0)",
+    )
+    parser.add_argument(
         "--setpoint", type=float, default=None, metavar="RAD", help="episode theta_d [rad]"
     )
     parser.add_argument(
@@ -136,6 +143,7 @@ def analyze_gains(
     model: str | None = None,
     law: str | None = None,
     zero_delay: bool = False,
+    delay_ticks: int = 0,
     setpoint_rad: float | None = None,
     duration_s: float | None = None,
     settings: str = "tuning",
@@ -173,11 +181,13 @@ def analyze_gains(
     plant = Plant(params, config, dt, batch=1, noise_seed=None)
     ctrl = make_controller(values, dt_s=dt, length_m=params.link.length_m, batch=1)
     amp = Amplifier(params.amplifier, mode=str(amp_p["mode"]), batch=1, dt_s=dt)  # type: ignore[arg-type]
-    loop = closed_loop(plant, ctrl, amp, zero_delay=zero_delay)
+    loop = closed_loop(plant, ctrl, amp, zero_delay=zero_delay, command_delay_ticks=delay_ticks)
     result = analyze_loop(loop)
     # the simulated (nonlinear) episode: quantized sensors, clips, limits, as the tuner runs it
     with np.errstate(all="ignore"):
-        rec = simulate_episode(plant, ctrl, amp, sp, dur, zero_delay=zero_delay)
+        rec = simulate_episode(
+            plant, ctrl, amp, sp, dur, zero_delay=zero_delay, command_delay_ticks=delay_ticks
+        )
     target = params.link.length_m * sp
     fitness = float(
         score_episode(
@@ -214,6 +224,7 @@ def analyze_gains(
         "gains": {k: float(values[k]) for k in gain_names},
         "dt_s": dt,
         "zero_delay": zero_delay,
+        "delay_ticks": loop.delay_ticks,
         **result.as_dict(),
         "linearization_ignores": list(NONLINEAR_PARTS),
         "episode": {"setpoint_rad": sp, "duration_s": dur, "target_m": target},
@@ -308,6 +319,7 @@ def main(args: argparse.Namespace) -> int:
         model=args.model,
         law=args.controller,
         zero_delay=args.zero_delay,
+        delay_ticks=args.delay_ticks,
         setpoint_rad=args.setpoint,
         duration_s=args.duration,
         settings=args.settings,
@@ -318,7 +330,7 @@ def main(args: argparse.Namespace) -> int:
         return 0
     gains = " ".join(f"{k}={v:g}" for k, v in doc["gains"].items())
     print(f"{doc['preset']} {doc['model']} {doc['law']}: {gains}")
-    delay = "no delay" if doc["zero_delay"] else "one-tick command delay"
+    delay = f"command delay {doc['delay_ticks']} tick(s)"
     print(
         f"linear loop ({delay}, {1 / doc['dt_s']:g} Hz): "
         f"{'STABLE' if doc['stable'] else 'UNSTABLE'}, spectral radius "
