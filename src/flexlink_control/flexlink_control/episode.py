@@ -27,6 +27,7 @@ from flexlink_sim.plant import Plant
 from flexlink_sim.sensors import encoder_counts
 from numpy.typing import NDArray
 
+from flexlink_control.excitation import Excitation
 from flexlink_control.law import Controller
 from flexlink_control.tip_feedback import ControlError
 
@@ -129,6 +130,7 @@ def simulate_episode(
     zero_delay: bool = False,
     command_delay_ticks: int = 0,
     fields: Iterable[str] | None = None,
+    excitation: Excitation | None = None,
 ) -> EpisodeRecord:
     """Run one regulation episode of the closed loop (eq. 4.1 on the plant of chapter 3).
 
@@ -161,6 +163,10 @@ def simulate_episode(
         ``None`` records all. A field left out has shape ``(0, B)``; leaving out the ground
         truth skips its per-tick product (the batch tuner records only what eq. 4.2 and the
         unsafe rule read: :data:`SCORING_FIELDS`). The recorded values do not depend on it.
+    excitation : Excitation, optional
+        An identification excitation applied at the controller's output on every tick
+        (added to it, or replacing it in open loop, with its safety trip), exactly as the
+        controller node applies it; reset at the start. Same batch size.
 
     Notes
     -----
@@ -218,6 +224,11 @@ def simulate_episode(
     amp = amplifier.drive_of
     d_prev = np.zeros(B)
     pending = [d_prev] * lag
+    if excitation is not None:
+        if excitation.batch != B:
+            raise ControlError(f"excitation batch {excitation.batch} differs from plant's {B}")
+        excitation.reset()
+    excite = excitation.apply if excitation is not None else None
     for j in range(T):
         c, theta_m, v, y = sense(x)
         if want_truth:
@@ -225,6 +236,8 @@ def simulate_episode(
         elif flags_only:
             theta_true[j] = truth_out(x, out=scratch)[:, 0]
         u = ctrl(theta_m, y, sp)
+        if excite is not None:
+            u = excite(j, u, theta_m, y)
         d, sat = amp(u)
         if record_x:
             enc_angle[j] = theta_m

@@ -1,0 +1,177 @@
+"""The physical parameters a fit can free, and how each maps onto a flexlink_sim preset.
+
+Each :class:`FreeParameter` reads its value from a :class:`flexlink_sim.params.PlantParams` and
+writes a new value into a copy (``dataclasses.replace``), so the fitted model is the very model
+``flexlink_sim`` builds from a preset: the plant node, the tuner and ``flexlink identify`` run
+one model. A parameter whose field the installed ``flexlink_sim`` does not have is reported as
+not available (:func:`available_parameters`) rather than approximated by other physics.
+
+Parameters (name, unit, preset field):
+
+* ``stiffness`` [N m/rad]: static hub-to-tip stiffness of the link ``3 EI / L`` (a tip force
+  ``F`` deflects the tip by ``F L^3 / (3 EI)``; as a torque at the hub ``F L`` over the angle
+  ``y / L``). The same number as Quanser's ``E X T^3 / (4 L)``. Written as
+  ``link.youngs_modulus_pa`` (EI scale; the geometry stays).
+* ``zeta1``: modal damping ratio of the flexible modes, ``damping.modal_zeta`` (AMM; in this
+  flexlink_sim one ratio holds for every flexible mode, so ``zeta2`` is not available).
+* ``hub_viscous`` [N m s/rad]: viscous hub friction, ``hub.viscous_friction_nm_s_rad``.
+* ``torque_gain`` [N m/A]: motor torque constant (times the drive efficiency where the preset
+  has one), ``motor.torque_constant_nm_a``: the hub torque per ampere is ``N_r`` times it.
+* ``gauge_gain`` [1]: measurement scale of the strain-gauge channel, measured deflection =
+  ``gauge_gain`` x the eq. 3.41 deflection of the model's root strain. In flexlink_sim the
+  bridge's gain cancels in its own calibration, so this number is a calibration correction of
+  the recorded deflection, reported but not written into the preset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from flexlink_sim.params import PlantParams
+
+from flexlink_ident.errors import FitError
+
+__all__ = [
+    "PARAMETERS",
+    "FreeParameter",
+    "available_parameters",
+    "get_value",
+    "set_values",
+]
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One fit parameter.
+
+    Attributes
+    ----------
+    name, unit, meaning : str
+        Command-line name, SI unit, one-line description.
+    field : str or None
+        ``section.field`` of the preset it is written to (None: measurement model only).
+    low, high : float
+        Bounds relative to the preset's value (``value / initial``), or absolute when the
+        initial value is 0 (``absolute_high`` then gives the upper bound).
+    scale : float
+        Typical magnitude used when the initial value is 0.
+    """
+
+    name: str
+    unit: str
+    meaning: str
+    field: str | None
+    get: Callable[[PlantParams], float]
+    put: Callable[[PlantParams, float], PlantParams]
+    low: float = 0.1
+    high: float = 10.0
+    scale: float = 1.0
+    absolute_high: float = math.inf
+
+
+def _replace(p: PlantParams, section: str, **values: float) -> PlantParams:
+    return dataclasses.replace(p, **{section: dataclasses.replace(getattr(p, section), **values)})
+
+
+def _stiffness(p: PlantParams) -> float:
+    return 3.0 * p.link.EI / p.link.length_m
+
+
+def _put_stiffness(p: PlantParams, k: float) -> PlantParams:
+    E = k * p.link.length_m / (3.0 * p.link.area_moment_m4)
+    return _replace(p, "link", youngs_modulus_pa=E)
+
+
+PARAMETERS: dict[str, FreeParameter] = {
+    "stiffness": FreeParameter(
+        "stiffness",
+        "N m/rad",
+        "static hub-to-tip stiffness of the link, 3 EI / L (sets link.youngs_modulus_pa)",
+        "link.youngs_modulus_pa",
+        _stiffness,
+        _put_stiffness,
+        low=0.05,
+        high=20.0,
+    ),
+    "zeta1": FreeParameter(
+        "zeta1",
+        "1",
+        "modal damping ratio of the flexible modes (damping.modal_zeta)",
+        "damping.modal_zeta",
+        lambda p: p.damping.modal_zeta,
+        lambda p, v: _replace(p, "damping", modal_zeta=v),
+        low=0.01,
+        high=25.0,
+        scale=0.02,
+        absolute_high=0.9,
+    ),
+    "hub_viscous": FreeParameter(
+        "hub_viscous",
+        "N m s/rad",
+        "viscous hub friction (hub.viscous_friction_nm_s_rad)",
+        "hub.viscous_friction_nm_s_rad",
+        lambda p: p.hub.viscous_friction_nm_s_rad,
+        lambda p, v: _replace(p, "hub", viscous_friction_nm_s_rad=v),
+        low=0.0,
+        high=100.0,
+        scale=0.05,
+        absolute_high=20.0,
+    ),
+    "torque_gain": FreeParameter(
+        "torque_gain",
+        "N m/A",
+        "motor torque constant x drive efficiency (motor.torque_constant_nm_a)",
+        "motor.torque_constant_nm_a",
+        lambda p: p.motor.torque_constant_nm_a,
+        lambda p, v: _replace(p, "motor", torque_constant_nm_a=v),
+        low=0.2,
+        high=5.0,
+    ),
+    "gauge_gain": FreeParameter(
+        "gauge_gain",
+        "1",
+        "strain-gauge channel gain: measured deflection / model's eq. 3.41 deflection",
+        None,
+        lambda p: 1.0,
+        lambda p, v: p,
+        low=0.2,
+        high=5.0,
+    ),
+}
+
+#: Parameters the issue asks for that this flexlink_sim cannot represent yet, with why.
+NOT_AVAILABLE: dict[str, str] = {
+    "zeta2": "flexlink_sim has one modal damping ratio for every flexible mode (zeta1)",
+    "hub_coulomb": "flexlink_sim's plant has no Coulomb hub friction",
+}
+
+DEFAULT_FREE: tuple[str, ...] = ("stiffness", "zeta1", "hub_viscous", "torque_gain", "gauge_gain")
+
+
+def available_parameters() -> dict[str, FreeParameter]:
+    """Return the parameters this flexlink_sim can represent, by name."""
+    return dict(PARAMETERS)
+
+
+def parameter(name: str) -> FreeParameter:
+    """Look a parameter up by name; unknown or unavailable names raise :class:`FitError`."""
+    if name in PARAMETERS:
+        return PARAMETERS[name]
+    if name in NOT_AVAILABLE:
+        raise FitError(f"parameter {name!r} is not available: {NOT_AVAILABLE[name]}")
+    raise FitError(f"unknown parameter {name!r}; known: {', '.join(PARAMETERS)}")
+
+
+def get_value(p: PlantParams, name: str) -> float:
+    """Value of parameter ``name`` in preset ``p`` (its unit, see the module docstring)."""
+    return float(parameter(name).get(p))
+
+
+def set_values(p: PlantParams, values: dict[str, float]) -> PlantParams:
+    """Return a copy of ``p`` with the parameters ``values`` (name -> value) written in."""
+    for name, value in values.items():
+        p = parameter(name).put(p, float(value))
+    return p
