@@ -26,6 +26,13 @@ angle and the strain-gauge tip deflection of the same tick.
   message sets ``theta_d`` through the same validation.
 - Non-finite readings never produce a command: the node publishes 0 V for that tick, counts it
   (``/diagnostics``) and resets the filters at the next good tick.
+- Identification (``flexlink up --input ...``): the parameter ``excitation`` holds an
+  excitation definition (:class:`flexlink_control.excitation.ExcitationSpec` as JSON; empty:
+  none). Its sample of tick j is added to the command (closed loop) or is the whole command
+  (``open_loop``), through :class:`flexlink_control.excitation.Excitation`, which also trips the
+  excitation off for the rest of the episode when the measured hub angle leaves
+  +-``excitation_hub_limit_rad`` or the tip deflection exceeds ``excitation_deflection_limit_m``
+  (open loop: 0 V from then on). Set between episodes; it restarts at every episode's tick 0.
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from flexlink_control.excitation import Excitation, ExcitationError, ExcitationSpec
 from flexlink_control.law import LAWS, make_controller
 from flexlink_control.state_feedback import (
     QUANSER_ALPHA_FILTER,
@@ -192,6 +200,26 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         high=60.0,
         read_only=True,
     ),
+    ParamSpec(
+        "excitation",
+        "",
+        "identification excitation added to (or, open loop, replacing) the command: an "
+        "ExcitationSpec as JSON (flexlink_control.excitation); empty: none",
+    ),
+    ParamSpec(
+        "excitation_hub_limit_rad",
+        1.4,
+        "an excitation trips off when the measured hub angle leaves +-this [rad]",
+        low=0.01,
+        high=3.2,
+    ),
+    ParamSpec(
+        "excitation_deflection_limit_m",
+        0.05,
+        "an excitation trips off when the measured tip deflection exceeds +-this [m]",
+        low=1e-4,
+        high=1.0,
+    ),
     GRAPH_ID_PARAM,
 )
 
@@ -219,6 +247,8 @@ class ControllerNode(Node):
         )
         self.theta_d = float(v["theta_d"])
         self.strict = bool(v["strict_tick_order"])
+        self.excitation: Excitation | None = None
+        self._make_excitation()
         # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
         self.pending: dict[tuple[int, int], list[Any]] = {}
         # the command of each recent tick, by (tick, stamp): a repeated tick gets it again
@@ -237,6 +267,7 @@ class ControllerNode(Node):
             "bad_readings": 0,
             "refused_parameters": 0,
             "saturated": 0,
+            "excitation_trips": 0,
         }
         self.last_refusal = ""
         self.pub_cmd = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
@@ -253,8 +284,32 @@ class ControllerNode(Node):
         self.get_logger().info(f"controller ready: law={self.law} {gains} theta_d={self.theta_d}")
 
     # ------------------------------------------------------------------ parameters
+    def _make_excitation(self) -> None:
+        """(Re)build the excitation from the parameters (validated already)."""
+        v = self.values
+        text = str(v["excitation"])
+        if not text:
+            self.excitation = None
+            return
+        limit = float(v["excitation_hub_limit_rad"])
+        self.excitation = Excitation(
+            ExcitationSpec.from_json(text),
+            1.0 / float(v["sample_rate_hz"]),
+            hub_limits_rad=(-limit, limit),
+            deflection_limit_m=float(v["excitation_deflection_limit_m"]),
+            output_limit_v=float(v["output_limit_v"]),
+        )
+
     def _on_set_parameters(self, params: Sequence[Parameter]) -> Any:
         result = validate_parameters(CONTROLLER_PARAMS, params)
+        if result.successful:
+            for p in params:
+                if p.name == "excitation" and p.value:
+                    try:
+                        ExcitationSpec.from_json(str(p.value))
+                    except ExcitationError as exc:
+                        result.successful = False
+                        result.reason = f"excitation: {exc}"
         if not result.successful:
             self.counters["refused_parameters"] += 1
             self.last_refusal = result.reason
@@ -269,6 +324,9 @@ class ControllerNode(Node):
                 changed = p.name in self.gain_names or changed
             elif p.name == "theta_d":
                 self.theta_d = float(p.value)
+            elif p.name.startswith("excitation"):
+                self.values[p.name] = p.value
+                self._make_excitation()
         if changed:
             gains = tuple(float(self.values[k]) for k in self.gain_names)
             self.controller.set_gains(  # type: ignore[attr-defined]
@@ -330,6 +388,8 @@ class ControllerNode(Node):
         if new_episode or tick == 0:
             self.need_reset = True
             self.counters["episodes"] += 1
+            if self.excitation is not None:
+                self.excitation.reset()
         theta = float(enc.angle_rad)
         y = float(sg.tip_deflection_m)
         if not (math.isfinite(theta) and math.isfinite(y)):
@@ -343,6 +403,17 @@ class ControllerNode(Node):
                 self.controller.reset(theta, 0.0)
                 self.need_reset = False
             u = self.controller.step_one(theta, y, self.theta_d)
+            exc = self.excitation
+            if exc is not None:
+                tripped = bool(exc.tripped[0])
+                u = exc.apply_one(tick, u, theta, y)
+                if not tripped and exc.tripped[0]:
+                    self.counters["excitation_trips"] += 1
+                    self.get_logger().warning(
+                        f"excitation tripped at tick {tick}: hub {theta:.4f} rad, tip deflection "
+                        f"{y:.5f} m beyond the limits"
+                        + (" (open loop: 0 V from now on)" if exc.spec.open_loop else "")
+                    )
             if abs(u) >= self.controller.output_limit_v:
                 self.counters["saturated"] += 1
         answer = (tick, enc.header.stamp, u)

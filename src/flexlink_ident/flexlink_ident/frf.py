@@ -9,7 +9,7 @@
   coherence is high) and antiresonances (local minima of ``|G|`` of the hub angle: the
   frequencies at which the hub stands still while the link swings, the clamped-link modes).
 * :func:`log_decrement`: damping ratio and frequency of a free decay from the successive peaks
-  of the tip deflection after the input has stopped,
+  of the tip deflection after the input has stopped (band-passed around its dominant mode),
   ``delta = ln(a_k / a_{k+1})``, ``zeta = delta / sqrt(4 pi^2 + delta^2)``.
 """
 
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import csd, find_peaks, welch
+from scipy.signal import butter, csd, find_peaks, sosfiltfilt, welch
 
 from flexlink_ident.data import IdentData
 
@@ -205,45 +205,56 @@ def pick_resonances(
 
 
 def log_decrement(data: IdentData, *, min_peaks: int = 4) -> FreeDecay | None:
-    """Damping of the free decay after the input's last nonzero sample, or None if none.
+    """Damping of the free decay after the input's last change to 0, or None if there is none.
 
-    Uses the tip deflection from the input's end (a record whose input stops early: the
-    bang-bang and step-off tests), detrended by its mean; needs ``min_peaks`` successive
-    positive peaks decaying above 3 ADC-sized noise levels (estimated from the last 10 % of the
-    record).
+    The tip deflection from the input's end (records whose input stops early: the bang-bang
+    and step-off tests) is band-passed around its dominant frequency ``f_d`` (the largest line
+    of its Hann-windowed spectrum; 2nd-order Butterworth ``0.6 f_d .. 1.6 f_d``, zero phase), so
+    the noise and the higher modes do not make peaks of their own; then one peak per period,
+    the decaying run from the largest on, above 3 noise levels (the last 10 % of the record).
     """
-    nz = np.nonzero(data.input != data.input[-1])[0]
-    if nz.size == 0 or data.input[-1] != 0.0:
+    changes = np.nonzero(data.input != data.input[-1])[0]
+    if changes.size == 0 or data.input[-1] != 0.0:
         return None
-    start = int(nz[-1]) + 1
+    start = int(changes[-1]) + 1
     y = data.tip_deflection_m[start:]
-    if y.size < 50:
+    if y.size < 200:
         return None
-    y = y - np.mean(y[-max(10, y.size // 10) :])
-    noise = float(np.std(y[-max(10, y.size // 10) :]))
-    peaks, _ = find_peaks(y, height=max(3.0 * noise, 1e-12))
+    fs = 1.0 / data.dt_s
+    y = y - np.mean(y)
+    spec = np.abs(np.fft.rfft(y * np.hanning(y.size)))
+    f = np.fft.rfftfreq(y.size, data.dt_s)
+    usable = f > max(0.5, 4.0 / (y.size * data.dt_s))
+    if not usable.any():
+        return None
+    f_d = float(f[usable][np.argmax(spec[usable])])
+    if not 0.0 < 1.6 * f_d < 0.5 * fs:
+        return None
+    sos = butter(2, [0.6 * f_d, 1.6 * f_d], btype="bandpass", fs=fs, output="sos")
+    yf = sosfiltfilt(sos, y)
+    tail = yf[-max(20, yf.size // 10) :]
+    noise = float(np.std(tail))
+    peaks, _ = find_peaks(yf, distance=max(1, int(0.7 * fs / f_d)))
     if peaks.size < min_peaks:
         return None
-    a = y[peaks]
-    # keep the decaying run from the largest peak on
+    a = yf[peaks]
     first = int(np.argmax(a))
-    a, idx = a[first:], peaks[first:]
-    keep = [0]
-    for k in range(1, a.size):
-        if a[k] < a[keep[-1]]:
+    keep = [first]
+    for k in range(first + 1, a.size):
+        if a[k] < a[keep[-1]] and a[k] > 3.0 * noise:
             keep.append(k)
         else:
             break
     if len(keep) < min_peaks:
         return None
-    a, idx = a[keep], idx[keep]
-    n = a.size - 1
-    delta = math.log(a[0] / a[-1]) / n
+    amp, idx = a[keep], peaks[keep]
+    n = amp.size - 1
+    delta = float(np.log(amp[0] / amp[-1])) / n
     period = (idx[-1] - idx[0]) * data.dt_s / n
     zeta = delta / math.sqrt(4.0 * math.pi**2 + delta**2)
     return FreeDecay(
         start_s=float(start * data.dt_s),
         frequency_hz=float(1.0 / period) if period > 0 else math.nan,
         damping_ratio=float(zeta),
-        peaks=int(a.size),
+        peaks=int(amp.size),
     )

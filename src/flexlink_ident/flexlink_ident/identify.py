@@ -111,10 +111,12 @@ def identify(
     choice = choice or ModelChoice()
     if band is not None and not (0.0 < band[0] < band[1] < 0.5 / data.dt_s):
         raise FitError(f"--band {band[0]} {band[1]}: need 0 < F0 < F1 < {0.5 / data.dt_s:g} Hz")
+    names = list(free if free is not None else DEFAULT_FREE)
+    for n in names:
+        parameter(n)  # an unknown name is refused before any work
     frf = estimate_frf(data)
     picks = pick_resonances(frf, band)
     decay = log_decrement(data)
-    names = list(free if free is not None else DEFAULT_FREE)
     held: dict[str, float] = {}
     for n, v in (fixed or {}).items():
         parameter(n)  # raises for an unknown name

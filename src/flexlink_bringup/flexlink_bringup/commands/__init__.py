@@ -15,4 +15,5 @@ COMMANDS: list[str] = [
     "report",
     "analyze",
     "design",
+    "identify",
 ]

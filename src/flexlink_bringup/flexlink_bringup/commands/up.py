@@ -7,8 +7,15 @@ below. Then, unless --forever: wait for the graph, reset the plant to --initial,
 down (SIGINT, SIGTERM after 2 s, SIGKILL after 4 s). With --forever the graph stays up for other
 clients (the tuner's graph backend, ros2 service call) until Ctrl-C.
 
+Identification runs (docs/identification.md): --input step|chirp|prbs|multisine|bangbang adds
+that excitation (--amplitude volts of controller output, --f0/--f1 its band) to the
+controller's output, or with --open-loop sends it straight to the amplifier, for --duration
+seconds; the controller trips it off when the hub nears the limit switches or the tip deflects
+too far. The definition is recorded in the bag's metadata; `flexlink identify <bag>` fits it.
+
 Example:  flexlink up --mode lockstep --duration 2 --setpoint 0.5 \\
               --gains config/gains/thesis_ga.yaml --report
+          flexlink up --mode lockstep --duration 20 --input chirp --amplitude 2 --f0 0.5 --f1 40
 """
 
 from __future__ import annotations
@@ -22,6 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+import yaml
+from flexlink_control.excitation import SIGNALS, ExcitationSpec
 
 from flexlink_bringup.graph import (
     GraphOptions,
@@ -51,9 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--setpoint",
         type=float,
-        default=0.5,
+        default=None,
         metavar="RAD",
-        help="theta_d of the step [rad] (default 0.5)",
+        help="theta_d of the step [rad] (default 0.5; with --input: the initial angle)",
     )
     parser.add_argument(
         "--initial",
@@ -144,6 +154,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the episode FAILS when the amplifier clips the command longer than this in a row "
         "[s] (default 0.5)",
     )
+    ident = parser.add_argument_group("identification excitation (docs/identification.md)")
+    ident.add_argument(
+        "--input",
+        choices=SIGNALS,
+        default=None,
+        help="excite the arm with this signal for the whole --duration",
+    )
+    ident.add_argument(
+        "--amplitude",
+        type=float,
+        default=None,
+        metavar="V",
+        help="peak excitation [V of controller output] (default 1; --open-loop 0.05)",
+    )
+    ident.add_argument("--f0", type=float, default=0.5, metavar="HZ", help="lowest frequency")
+    ident.add_argument("--f1", type=float, default=40.0, metavar="HZ", help="highest frequency")
+    ident.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="the excitation is the whole command (feedback off); trips to 0 V near the limits",
+    )
+    ident.add_argument(
+        "--deflection-limit",
+        type=float,
+        default=0.05,
+        metavar="M",
+        help="trip the excitation beyond this tip deflection [m] (default 0.05)",
+    )
 
 
 #: How long ``flexlink up`` listens for another graph before starting [s]: discovery of a
@@ -161,6 +199,9 @@ def _env_float(name: str, default: float) -> float:
 def _scenario(args: argparse.Namespace) -> str:
     gains = args.gains.stem if args.gains is not None else "default-gains"
     parts = [args.mode, f"step{args.setpoint:g}", gains]
+    if args.input:
+        loop = "open" if args.open_loop else "closed"
+        parts = [args.mode, f"{args.input}{args.amplitude:g}V", loop]
     if args.composed:
         parts.append("composed")
     if args.forever:
@@ -205,8 +246,32 @@ def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
             )
 
 
+def _excitation(args: argparse.Namespace, files: list[Path]) -> tuple[ExcitationSpec, float]:
+    """Return the run's excitation and its hub limit [rad] (0.1 rad inside the switches)."""
+    from flexlink_sim.params import load_preset  # noqa: PLC0415
+
+    spec = ExcitationSpec(
+        signal=args.input,
+        amplitude_v=float(args.amplitude),
+        duration_s=float(args.duration),
+        f0_hz=float(args.f0),
+        f1_hz=float(args.f1),
+        open_loop=bool(args.open_loop),
+    )
+    node = "plant" if args.plant == "sim" else "driver"
+    preset = args.preset or params_for(files, node).get("preset") or "link1"
+    limits = load_preset(str(preset)).limits
+    return spec, min(abs(limits.low_rad), abs(limits.high_rad)) - 0.1
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``flexlink up``; return the exit code (0: episode ran and succeeded)."""
+    if args.amplitude is None:
+        args.amplitude = 0.05 if args.open_loop else 1.0
+    if args.setpoint is None:
+        args.setpoint = args.initial if args.input else 0.5
+    if args.open_loop and not args.input:
+        raise ValueError("--open-loop needs --input SIGNAL")
     _check_flags(args)
     scenario = _scenario(args)
     opts = GraphOptions(
@@ -277,6 +342,21 @@ def _up(args: argparse.Namespace, opts: GraphOptions, scenario: str, interrupt: 
         params_dir = Path(tempfile.mkdtemp(prefix="flexlink-up-"))
     overrides = write_overrides(opts, params_dir / "overrides.yaml")
     files = params_files(opts, overrides)
+    if args.input:  # the excitation: a controller parameter, its definition in the run metadata
+        spec, hub_limit = _excitation(args, files)
+        if abs(args.initial) >= hub_limit:
+            raise ValueError(f"--initial {args.initial} is beyond the excitation's hub limit")
+        meta = params_dir / "excitation.yaml"
+        meta.write_text(yaml.safe_dump({"excitation": spec.as_dict()}, sort_keys=True))
+        opts.params["controller"] = {
+            "excitation": spec.to_json(),
+            "excitation_hub_limit_rad": hub_limit,
+            "excitation_deflection_limit_m": float(args.deflection_limit),
+        }
+        if args.record:
+            opts.params["recorder"] = {"run_metadata_file": str(meta.resolve())}
+        overrides = write_overrides(opts, params_dir / "overrides.yaml")
+        files = params_files(opts, overrides)
     # The children inherit the middleware settings that cli.main put into this environment
     # (graph_environment: the Fast DDS transport profile), like this process's episode client.
     env = dict(os.environ)
@@ -380,6 +460,12 @@ def _episode(
             + " ".join(f"{k}={gains.get(k)}" for k in names)
             + "; "
             f"{args.mode} step {args.initial} -> {args.setpoint} rad for {args.duration} s"
+            + (
+                f"; excitation {args.input} {args.amplitude:g} V "
+                f"{'open loop' if args.open_loop else 'added to the feedback'}"
+                if args.input
+                else ""
+            )
         )
 
         def _check() -> None:

@@ -1,0 +1,50 @@
+"""Grey-box identification recovers a known truth from simulated records with real sensors.
+
+The truth is link 1 with the stiffness x 0.4 and modal damping 0.05 (the issue's example; its
+Coulomb friction of 0.01 N m is not representable in this flexlink_sim: see
+flexlink_ident.parameters.NOT_AVAILABLE), run through the same closed loop and sensors as the
+graph (encoder counts, 14-bit strain-gauge ADC, seeded 2 mV noise). The fit starts from the
+unchanged preset. Tolerances are the issue's: first flexible frequency 2 %, its damping ratio
+20 %, stiffness 5 %, validation fit above 90 %.
+"""
+
+from __future__ import annotations
+
+import pytest
+from flexlink_control.excitation import ExcitationSpec
+from flexlink_ident.fit import modal_summary
+from flexlink_ident.identify import identify
+from flexlink_ident.parameters import get_value
+from flexlink_ident.simulate import ModelChoice
+from flexlink_sim.params import load_preset
+
+from ident_support import simulated_record, truth_preset
+
+# (excitation, record length [s]): a step ends inside the validation part (the last 30 %), so
+# the held-back part holds a transient (the step back to 0) and not only a steady state.
+CASES = {
+    "chirp-closed": (ExcitationSpec("chirp", 2.0, 10.0, f0_hz=0.5, f1_hz=40.0), 10.0),
+    "step-closed": (ExcitationSpec("step", 2.0, 2.9, delay_s=0.2), 4.0),
+    "chirp-open": (ExcitationSpec("chirp", 0.1, 8.0, f0_hz=2.0, f1_hz=40.0, open_loop=True), 8.0),
+    "step-open": (ExcitationSpec("step", 0.05, 1.05, delay_s=0.1, open_loop=True), 1.4),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_identify_recovers_the_truth(case: str) -> None:
+    truth = truth_preset()
+    spec, duration = CASES[case]
+    data, exc = simulated_record(truth, spec, duration_s=duration)
+    assert exc.trip_tick[0] == -1  # the record stays inside the safety limits
+    ident = identify(data, load_preset("link1"))
+    res = ident.result
+    f_true, z_true = modal_summary(truth, ModelChoice())
+    assert res.frequencies_hz[0] == pytest.approx(f_true[0], rel=0.02)
+    assert res.damping_ratios[0] == pytest.approx(z_true[0], rel=0.2)
+    assert res.values["stiffness"] == pytest.approx(get_value(truth, "stiffness"), rel=0.05)
+    report = res.as_dict()
+    assert report["fit_percent"]["validation"] > 90.0
+    assert res.validation_percent["tip_deflection"] > 90.0
+    # the start was far off: the preset's first mode is 58 % above the truth's
+    assert ident.report()["initial_frequencies_hz"][0] > 1.5 * f_true[0]
