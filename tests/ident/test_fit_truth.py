@@ -17,7 +17,6 @@ from flexlink_ident.identify import identify
 from flexlink_ident.parameters import get_value
 from flexlink_ident.simulate import ModelChoice
 from flexlink_sim.params import load_preset
-
 from ident_support import simulated_record, truth_preset
 
 # (excitation, record length [s]): a step ends inside the validation part (the last 30 %), so
@@ -31,6 +30,7 @@ CASES = {
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_identify_recovers_the_truth(case: str) -> None:
     truth = truth_preset()

@@ -39,7 +39,7 @@ def test_frf_resonance_antiresonance_and_model_agree() -> None:
     df = 1.0 / frf.segment_s
     assert picks.resonances_hz[0] == pytest.approx(f_true, abs=df)
     assert picks.antiresonances_hz[0] == pytest.approx(_clamped_first_hz(truth), abs=df)
-    hub, tip = model_frf(truth, ModelChoice(), "current", data.dt_s, frf.frequency_hz)
+    _hub, tip = model_frf(truth, ModelChoice(), "current", data.dt_s, frf.frequency_hz)
     good = (frf.coherence_tip > 0.95) & (frf.frequency_hz > 3) & (frf.frequency_hz < 35)
     assert good.sum() > 50
     ratio = np.abs(frf.tip[good]) / np.abs(tip[good])

@@ -48,6 +48,7 @@ def _truth_file(tmp_path: Path) -> Path:
 
 @pytest.mark.graph
 @pytest.mark.slow
+@pytest.mark.timeout(1200)
 def test_graph_excitation_run_identified_from_bag_and_csv(tmp_path: Path) -> None:
     truth_path = _truth_file(tmp_path)
     truth = load_preset(truth_path)

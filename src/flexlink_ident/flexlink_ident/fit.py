@@ -56,6 +56,7 @@ __all__ = [
     "fit_percent",
     "fit_record",
     "modal_summary",
+    "output_error_cost",
     "stiffness_for_frequency",
     "whiteness",
 ]
@@ -254,6 +255,40 @@ def stiffness_for_frequency(
             break
         k *= (frequency_hz / f) ** 2
     return float(k)
+
+
+def output_error_cost(
+    data: IdentData,
+    params: PlantParams,
+    choice: ModelChoice,
+    *,
+    fit_fraction: float = 0.7,
+    band: tuple[float, float] | None = None,
+) -> float:
+    """Return the fit's cost ``1/2 |r|^2`` of a preset on the fitting part (gauge gain 1).
+
+    The residual of :func:`fit_record` (each channel over its measured spread, band-passed
+    with ``band``), for comparing starting points.
+    """
+    n_fit = round(data.n_samples * fit_fraction)
+    filt = _band_filter(band, data.dt_s)
+    sim = simulate_record(
+        params,
+        choice,
+        data.input_kind,
+        data.input[:n_fit],
+        data.dt_s,
+        initial_hub_angle_rad=float(data.hub_angle_rad[0]),
+    )
+    cost = 0.0
+    for meas, model in (
+        (data.hub_angle_rad[:n_fit], sim.hub_angle_rad),
+        (data.tip_deflection_m[:n_fit], sim.tip_deflection_m),
+    ):
+        spread = float(np.std(filt(meas - np.mean(meas)))) or 1.0
+        e = filt(model - meas) / spread
+        cost += 0.5 * float(e @ e)
+    return cost if math.isfinite(cost) else math.inf
 
 
 def _band_filter(

@@ -2,10 +2,9 @@
 
 1. :func:`flexlink_ident.frf.estimate_frf` and :func:`~flexlink_ident.frf.pick_resonances` on
    the record (and :func:`~flexlink_ident.frf.log_decrement` when it ends in a free decay);
-2. when the stiffness is free and a resonance was picked (inside ``band`` if given), the fit
-   starts from the stiffness that puts the model's first mode there
-   (:func:`flexlink_ident.fit.stiffness_for_frequency`): an output-error fit started far from
-   the resonance can lock onto a local minimum;
+2. when the stiffness is free, the fit starts from the best of a scan of stiffness values and
+   the one that puts the model's first mode at the picked resonance (:func:`_stiffness_start`):
+   an output-error fit started far from the resonance can lock onto a local minimum;
 3. :func:`flexlink_ident.fit.fit_record`;
 4. :func:`write_outputs`: ``identified.yaml``, ``report.json``, ``time_response.png``,
    ``frf.png``, ``parameters.png``.
@@ -21,11 +20,18 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from flexlink_sim.params import PlantParams, load_preset
 
 from flexlink_ident.data import IdentData
 from flexlink_ident.errors import FitError
-from flexlink_ident.fit import FitResult, fit_record, modal_summary, stiffness_for_frequency
+from flexlink_ident.fit import (
+    FitResult,
+    fit_record,
+    modal_summary,
+    output_error_cost,
+    stiffness_for_frequency,
+)
 from flexlink_ident.frf import (
     FreeDecay,
     FrequencyResponse,
@@ -91,6 +97,44 @@ class Identification:
         }
 
 
+STIFFNESS_SCAN = tuple(float(v) for v in np.geomspace(0.1, 5.0, 13))
+
+
+def _stiffness_start(
+    data: IdentData,
+    params: PlantParams,
+    picks: Picks,
+    choice: ModelChoice,
+    band: tuple[float, float] | None,
+) -> tuple[PlantParams, str]:
+    """Pick the output-error fit's starting stiffness.
+
+    Candidates: the preset's stiffness times :data:`STIFFNESS_SCAN` (0.1 .. 5, log-spaced) and,
+    when the FRF showed a resonance, the stiffness that puts the model's first mode there; the
+    one of least output-error cost wins. An output-error fit started far from the resonance can
+    lock onto a local minimum (seen: link 1 at 0.4 x its stiffness, an open-loop step record,
+    converged to 9.4 Hz instead of 6.7 Hz from the preset).
+    """
+    k0 = get_value(params, "stiffness")
+    candidates = [(k0 * s, f"{s:.3g} x the preset's") for s in STIFFNESS_SCAN]
+    if picks.resonances_hz:
+        f_meas = picks.resonances_hz[0]
+        k = stiffness_for_frequency(params, f_meas, choice)
+        if math.isfinite(k) and k > 0:
+            candidates.append((k, f"the measured resonance {f_meas:.4g} Hz"))
+    best = min(
+        candidates,
+        key=lambda c: output_error_cost(
+            data, set_values(params, {"stiffness": c[0]}), choice, band=band
+        ),
+    )
+    note = (
+        f"stiffness started at {best[0]:.6g} N m/rad ({best[1]}; preset {k0:.6g}): least "
+        f"output error of {len(candidates)} candidates"
+    )
+    return set_values(params, {"stiffness": best[0]}), note
+
+
 def identify(
     data: IdentData,
     preset: PlantParams | str,
@@ -123,16 +167,9 @@ def identify(
         held[n] = float(v) if v is not None else get_value(params, n)
     notes: list[str] = []
     start = params
-    if "stiffness" in names and "stiffness" not in held and picks.resonances_hz:
-        f_meas = picks.resonances_hz[0]
-        k = stiffness_for_frequency(params, f_meas, choice)
-        k0 = get_value(params, "stiffness")
-        if math.isfinite(k) and 0.05 * k0 < k < 20.0 * k0:
-            start = set_values(params, {"stiffness": k})
-            notes.append(
-                f"stiffness started at {k:.6g} N m/rad (preset {k0:.6g}): puts the model's first "
-                f"mode at the measured resonance {f_meas:.4g} Hz"
-            )
+    if "stiffness" in names and "stiffness" not in held:
+        start, note = _stiffness_start(data, set_values(params, held), picks, choice, band)
+        notes.append(note)
     result = fit_record(
         data,
         start,
