@@ -116,14 +116,8 @@ def model_frf(
     """
     plant = Plant(params, model_config(choice, drive), dt_s=dt_s, batch=1, hard_stops=False)
     disc = discretize(plant.model, dt_s)
-    m = plant.model
-    L_b = params.link.length_m - params.strain_gauge.position_m
-    defl_row = (
-        m.curvature_row
-        * (0.5 * params.link.thickness_m)
-        * (2.0 * L_b**2 / (3.0 * params.link.thickness_m))
-        * gauge_gain
-    )
+    rows = plant.reading_rows  # encoder angle, eq. 3.41 deflection (linear part of sense)
+    hub_row, defl_row = rows[:, 0], rows[:, 1] * gauge_gain
     n = plant.n_states
     eye = np.eye(n)
     hub = np.empty(frequency_hz.size, dtype=np.complex128)
@@ -135,7 +129,7 @@ def model_frf(
         except np.linalg.LinAlgError:  # z on a pole (f = 0: the rigid mode)
             hub[i] = tip[i] = np.nan
             continue
-        hub[i] = m.hub_angle_row @ v
+        hub[i] = hub_row @ v
         tip[i] = defl_row @ v
     return hub, tip
 

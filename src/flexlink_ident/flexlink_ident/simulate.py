@@ -4,11 +4,11 @@
 hard stops at the preset's limit switches) through the record's input from rest at the first
 measured hub angle and returns what the sensors would read without their quantization and
 noise: the hub angle and the eq. 3.41 tip deflection computed from the root strain
-(``flexlink_sim.sensors.surface_strain`` / ``deflection_from_strain``), so a fit compares the
-model with the measurement through the same sensor chain. Leaving the quantization out keeps
-the fit's residual smooth in the parameters (the encoder's and ADC's steps are far smaller than
-the signals a fit uses); only the mean of a ``floor`` encoder, half a count below the angle, is
-kept.
+(:attr:`flexlink_sim.plant.Plant.reading_rows`, the linear part of :meth:`Plant.sense`), so a
+fit compares the model with the measurement through the same sensor chain. Leaving the
+quantization out keeps the fit's residual smooth in the parameters (the encoder's and ADC's
+steps are far smaller than the signals a fit uses); only the mean of a ``floor`` encoder,
+half a count below the angle, is kept.
 
 The states come from the plant's own ZOH recursion ``x_{k+1} = Phi x_k + Gamma d_k`` evaluated
 block-wise (exact up to rounding, ~10x faster than a Python loop) when the record never reaches
@@ -24,7 +24,6 @@ import numpy as np
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import PlantParams
 from flexlink_sim.plant import Plant
-from flexlink_sim.sensors import deflection_from_strain, surface_strain
 from numpy.typing import NDArray
 
 __all__ = ["ModelChoice", "SimulatedOutputs", "model_config", "simulate_record"]
@@ -166,13 +165,10 @@ def simulate_record(
     states = _linear_states(plant, x0[0], u)
     if not _stays_linear(plant, states, u):
         states = _stepped_states(plant, x0, u)
-    m = plant.model
-    theta = states @ m.hub_angle_row
+    readings = states @ plant.reading_rows  # encoder angle, eq. 3.41 deflection (unquantized)
+    theta = readings[:, 0]
     enc = params.encoder
     if enc.quantization == "floor":  # the counter's mean reading is half a count low
         theta = theta - 0.5 * enc.resolution_rad
-    strain = surface_strain(states @ m.curvature_row, params.link.thickness_m)
-    y = deflection_from_strain(
-        strain, params.link.length_m - params.strain_gauge.position_m, params.link.thickness_m
-    )
+    y = readings[:, 1]
     return SimulatedOutputs(hub_angle_rad=np.asarray(theta), tip_deflection_m=gauge_gain * y)
