@@ -104,7 +104,10 @@ def test_graph_excitation_run_identified_from_bag_and_csv(tmp_path: Path) -> Non
     # the CSV of the same run gives the same answer (same samples, same arithmetic)
     for name, entry in bag_report["parameters"].items():
         assert csv_report["parameters"][name]["value"] == pytest.approx(entry["value"], rel=1e-9)
-    assert csv_report["fit_percent"] == pytest.approx(bag_report["fit_percent"], rel=1e-9)
+    for part in ("fit", "validation"):
+        assert csv_report["fit_percent"][part] == pytest.approx(
+            bag_report["fit_percent"][part], rel=1e-9
+        )
 
 
 @pytest.mark.parametrize(

@@ -15,8 +15,12 @@ Parameters (name, unit, preset field):
 * ``zeta1``: modal damping ratio of the flexible modes, ``damping.modal_zeta`` (AMM; in this
   flexlink_sim one ratio holds for every flexible mode, so ``zeta2`` is not available).
 * ``hub_viscous`` [N m s/rad]: viscous hub friction, ``hub.viscous_friction_nm_s_rad``.
-* ``torque_gain`` [N m/A]: motor torque constant (times the drive efficiency where the preset
-  has one), ``motor.torque_constant_nm_a``: the hub torque per ampere is ``N_r`` times it.
+* ``torque_gain`` [N m/A]: motor torque constant times the drive efficiency (where the preset
+  has ``motor.gear_efficiency``; the product is what a record determines), written as
+  ``motor.torque_constant_nm_a``: the hub torque per ampere is ``N_r`` times it.
+* ``hub_coulomb`` [N m]: Coulomb hub friction, ``hub.coulomb_friction_nm``, offered only when
+  the installed flexlink_sim has that field (its plant then applies it; records with it are
+  simulated tick by tick).
 * ``gauge_gain`` [1]: measurement scale of the strain-gauge channel, measured deflection =
   ``gauge_gain`` x the eq. 3.41 deflection of the model's root strain. In flexlink_sim the
   bridge's gain cancels in its own calibration, so this number is a calibration correction of
@@ -30,7 +34,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from flexlink_sim.params import PlantParams
+from flexlink_sim.params import HubParams, MotorParams, PlantParams
 
 from flexlink_ident.errors import FitError
 
@@ -142,13 +146,51 @@ PARAMETERS: dict[str, FreeParameter] = {
     ),
 }
 
-#: Parameters the issue asks for that this flexlink_sim cannot represent yet, with why.
+_HUB_FIELDS = {f.name for f in dataclasses.fields(HubParams)}
+_MOTOR_FIELDS = {f.name for f in dataclasses.fields(MotorParams)}
+
+if "coulomb_friction_nm" in _HUB_FIELDS:  # flexlink_sim with Coulomb hub friction
+    PARAMETERS["hub_coulomb"] = FreeParameter(
+        "hub_coulomb",
+        "N m",
+        "Coulomb (dry) hub friction torque (hub.coulomb_friction_nm)",
+        "hub.coulomb_friction_nm",
+        lambda p: float(getattr(p.hub, "coulomb_friction_nm")),  # noqa: B009
+        lambda p, v: _replace(p, "hub", coulomb_friction_nm=v),
+        low=0.0,
+        high=100.0,
+        scale=0.01,
+        absolute_high=2.0,
+    )
+
+if "gear_efficiency" in _MOTOR_FIELDS:  # the product K_t x eta is what a record determines
+
+    def _eta(p: PlantParams) -> float:
+        return float(getattr(p.motor, "gear_efficiency"))  # noqa: B009
+
+    PARAMETERS["torque_gain"] = dataclasses.replace(
+        PARAMETERS["torque_gain"],
+        meaning="motor torque constant x drive efficiency (writes motor.torque_constant_nm_a, "
+        "the efficiency stays the preset's)",
+        get=lambda p: p.motor.torque_constant_nm_a * _eta(p),
+        put=lambda p, v: _replace(p, "motor", torque_constant_nm_a=v / _eta(p)),
+    )
+
+#: Parameters the issue asks for that this flexlink_sim cannot represent, with why.
 NOT_AVAILABLE: dict[str, str] = {
     "zeta2": "flexlink_sim has one modal damping ratio for every flexible mode (zeta1)",
-    "hub_coulomb": "flexlink_sim's plant has no Coulomb hub friction",
 }
+if "hub_coulomb" not in PARAMETERS:
+    NOT_AVAILABLE["hub_coulomb"] = "flexlink_sim's plant has no Coulomb hub friction"
 
-DEFAULT_FREE: tuple[str, ...] = ("stiffness", "zeta1", "hub_viscous", "torque_gain", "gauge_gain")
+DEFAULT_FREE: tuple[str, ...] = (
+    "stiffness",
+    "zeta1",
+    "hub_viscous",
+    *(("hub_coulomb",) if "hub_coulomb" in PARAMETERS else ()),
+    "torque_gain",
+    "gauge_gain",
+)
 
 
 def available_parameters() -> dict[str, FreeParameter]:

@@ -77,11 +77,14 @@ def _linear_states(plant: Plant, x0: FloatArray, u: FloatArray) -> FloatArray:
 def _stays_linear(plant: Plant, states: FloatArray, u: FloatArray) -> bool:
     """Whether :meth:`Plant.step` would have applied no nonlinear part along ``states``.
 
-    The hub stays strictly inside the hard stops and (current drive) the voltage compliance
-    never clips: ``|u_k + K_b N_r theta_dot_k / R_a| <= V_max / R_a``.
+    The hub stays strictly inside the hard stops, (current drive) the voltage compliance never
+    clips: ``|u_k + K_b N_r theta_dot_k / R_a| <= V_max / R_a``, and the preset has no Coulomb
+    hub friction (a ``hub.coulomb_friction_nm`` field, when flexlink_sim has one, above 0).
     """
     m = plant.model
     p = plant.params
+    if getattr(p.hub, "coulomb_friction_nm", 0.0) > 0.0:  # a stick/slip rule in Plant.step
+        return False
     theta = states @ m.hub_angle_row
     if plant.hard_stops and (
         np.any(theta >= p.limits.high_rad) or np.any(theta <= p.limits.low_rad)
