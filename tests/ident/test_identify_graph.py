@@ -135,3 +135,20 @@ def test_identify_refuses_unknown_and_unavailable_parameters(tmp_path: Path) -> 
     assert proc.returncode == 2 and "unknown parameter 'mass'" in proc.stderr
     proc = _flexlink(tmp_path, "identify", "ok.csv", "--out", "o")
     assert proc.returncode == 2 and "give --preset" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--open-loop"], "--open-loop needs --input"),
+        (["--input", "chirp", "--amplitude", "nan"], "amplitude_v must be a finite number"),
+        (["--input", "chirp", "--f0", "50", "--f1", "10"], "f0_hz (50.0) must be below f1_hz"),
+    ],
+)
+def test_up_refuses_bad_excitation_flags_before_starting(
+    tmp_path: Path, args: list[str], named: str
+) -> None:
+    proc = _flexlink(tmp_path, "up", "--no-record", *args, timeout=120.0)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert named in proc.stderr and "Traceback" not in proc.stderr
+    assert "graph up" not in proc.stderr

@@ -246,11 +246,9 @@ def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
             )
 
 
-def _excitation(args: argparse.Namespace, files: list[Path]) -> tuple[ExcitationSpec, float]:
-    """Return the run's excitation and its hub limit [rad] (0.1 rad inside the switches)."""
-    from flexlink_sim.params import load_preset  # noqa: PLC0415
-
-    spec = ExcitationSpec(
+def _spec(args: argparse.Namespace) -> ExcitationSpec:
+    """Return the excitation of the flags (raises ExcitationError, a ValueError, naming a field)."""
+    return ExcitationSpec(
         signal=args.input,
         amplitude_v=float(args.amplitude),
         duration_s=float(args.duration),
@@ -258,6 +256,13 @@ def _excitation(args: argparse.Namespace, files: list[Path]) -> tuple[Excitation
         f1_hz=float(args.f1),
         open_loop=bool(args.open_loop),
     )
+
+
+def _excitation(args: argparse.Namespace, files: list[Path]) -> tuple[ExcitationSpec, float]:
+    """Return the run's excitation and its hub limit [rad] (0.1 rad inside the switches)."""
+    from flexlink_sim.params import load_preset  # noqa: PLC0415
+
+    spec = _spec(args)
     node = "plant" if args.plant == "sim" else "driver"
     preset = args.preset or params_for(files, node).get("preset") or "link1"
     limits = load_preset(str(preset)).limits
@@ -272,6 +277,8 @@ def main(args: argparse.Namespace) -> int:
         args.setpoint = args.initial if args.input else 0.5
     if args.open_loop and not args.input:
         raise ValueError("--open-loop needs --input SIGNAL")
+    if args.input:
+        _spec(args)  # a bad --amplitude/--f0/--f1 is refused before anything starts
     _check_flags(args)
     scenario = _scenario(args)
     opts = GraphOptions(
