@@ -16,10 +16,14 @@ from flexlink_sim.plant import Plant
 GA = TipFeedbackGains(17.9569, 3.9904, 1.2505)
 
 
-def truth_preset(base: str = "link1") -> PlantParams:
-    """The issue's truth: stiffness x 0.4, modal damping 0.05 (Coulomb: not in flexlink_sim yet)."""
+def truth_preset(base: str = "link1", coulomb_nm: float = 0.0) -> PlantParams:
+    """The issue's truth: stiffness x 0.4 (a root compliance), modal damping 0.05, and
+    optionally Coulomb hub friction (the issue's 0.01 N m)."""
     p = load_preset(base)
-    return set_values(p, {"stiffness": 0.4 * get_value(p, "stiffness"), "zeta1": 0.05})
+    values = {"stiffness": 0.4 * get_value(p, "stiffness"), "zeta1": 0.05}
+    if coulomb_nm:
+        values["hub_coulomb"] = coulomb_nm
+    return set_values(p, values)
 
 
 def simulated_record(

@@ -1,11 +1,10 @@
 """Grey-box identification recovers a known truth from simulated records with real sensors.
 
-The truth is link 1 with the stiffness x 0.4 and modal damping 0.05 (the issue's example; its
-Coulomb friction of 0.01 N m is not representable in this flexlink_sim: see
-flexlink_ident.parameters.NOT_AVAILABLE), run through the same closed loop and sensors as the
-graph (encoder counts, 14-bit strain-gauge ADC, seeded 2 mV noise). The fit starts from the
-unchanged preset. Tolerances are the issue's: first flexible frequency 2 %, its damping ratio
-20 %, stiffness 5 %, validation fit above 90 %.
+The truth is link 1 with the stiffness x 0.4 (a root compliance) and modal damping 0.05, and in
+the last test also the issue's Coulomb hub friction of 0.01 N m, run through the same closed
+loop and sensors as the graph (encoder counts, 14-bit strain-gauge ADC, seeded 2 mV noise).
+The fit starts from the unchanged preset. Tolerances are the issue's: first flexible frequency
+2 %, its damping ratio 20 %, stiffness 5 %, validation fit above 90 %.
 """
 
 from __future__ import annotations
@@ -48,3 +47,20 @@ def test_identify_recovers_the_truth(case: str) -> None:
     assert res.validation_percent["tip_deflection"] > 90.0
     # the start was far off: the preset's first mode is 58 % above the truth's
     assert ident.report()["initial_frequencies_hz"][0] > 1.5 * f_true[0]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_identify_with_coulomb_friction_in_the_truth() -> None:
+    """The issue's full truth (also Coulomb 0.01 N m), the Coulomb friction fitted too."""
+    truth = truth_preset(coulomb_nm=0.01)
+    spec = ExcitationSpec("chirp", 2.0, 6.0, f0_hz=0.5, f1_hz=40.0)
+    data, _ = simulated_record(truth, spec)
+    free = ["stiffness", "zeta1", "hub_viscous", "hub_coulomb", "torque_gain", "gauge_gain"]
+    res = identify(data, load_preset("link1"), free=free).result
+    f_true, z_true = modal_summary(truth, ModelChoice())
+    assert res.frequencies_hz[0] == pytest.approx(f_true[0], rel=0.02)
+    assert res.damping_ratios[0] == pytest.approx(z_true[0], rel=0.2)
+    assert res.values["stiffness"] == pytest.approx(get_value(truth, "stiffness"), rel=0.05)
+    assert res.as_dict()["fit_percent"]["validation"] > 90.0
+    assert res.values["hub_coulomb"] == pytest.approx(0.01, rel=0.2)

@@ -16,7 +16,7 @@ from flexlink_ident.data import load_bag, write_csv
 from flexlink_ident.fit import modal_summary
 from flexlink_ident.parameters import get_value
 from flexlink_ident.simulate import ModelChoice
-from flexlink_sim.params import load_preset
+from flexlink_sim.params import load_preset, root_compliance_for_stiffness
 from ident_support import simulated_record
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,10 +35,11 @@ def _flexlink(cwd: Path, *args: str, timeout: float = 600.0) -> subprocess.Compl
 
 
 def _truth_file(tmp_path: Path) -> Path:
-    """config/link1.yaml with the issue's truth: stiffness x 0.4, modal damping 0.05."""
+    """config/link1.yaml with the issue's truth: stiffness x 0.4 (root compliance), zeta 0.05."""
     text = (ROOT / "config" / "link1.yaml").read_text()
-    e = load_preset("link1").link.youngs_modulus_pa
-    text = re.sub(r"youngs_modulus_pa: [^\s#]+", f"youngs_modulus_pa: {0.4 * e!r}", text)
+    link = load_preset("link1").link
+    c = root_compliance_for_stiffness(0.4 * link.static_stiffness_nm_rad, link)
+    text = re.sub(r"root_compliance_rad_nm: [^\s#]+", f"root_compliance_rad_nm: {c!r}", text)
     text = re.sub(r"modal_zeta: [^\s#]+", "modal_zeta: 0.05", text)
     text = text.replace("name: link1", "name: link1_truth")
     path = tmp_path / "link1_truth.yaml"

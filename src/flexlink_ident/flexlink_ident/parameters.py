@@ -8,19 +8,21 @@ not available (:func:`available_parameters`) rather than approximated by other p
 
 Parameters (name, unit, preset field):
 
-* ``stiffness`` [N m/rad]: static hub-to-tip stiffness of the link ``3 EI / L`` (a tip force
-  ``F`` deflects the tip by ``F L^3 / (3 EI)``; as a torque at the hub ``F L`` over the angle
-  ``y / L``). The same number as Quanser's ``E X T^3 / (4 L)``. Written as
-  ``link.youngs_modulus_pa`` (EI scale; the geometry stays).
+* ``stiffness`` [N m/rad]: static hub-to-tip stiffness of the link, ``1 / (L / (3 EI) + c)``
+  (``3 EI / L`` of the beam, a tip force ``F`` deflecting the tip by ``F L^3 / (3 EI)``, in
+  series with the root compliance ``c``; Quanser's ``E X T^3 / (4 L)`` for ``c = 0``). Written
+  as ``link.root_compliance_rad_nm`` (flexlink_sim's calibration parameter, the geometry stays)
+  when it is at most the beam's own ``3 EI / L``, else as ``link.youngs_modulus_pa`` (EI scale,
+  compliance 0): a series spring can only soften the link.
 * ``zeta1``: modal damping ratio of the flexible modes, ``damping.modal_zeta`` (AMM; in this
   flexlink_sim one ratio holds for every flexible mode, so ``zeta2`` is not available).
 * ``hub_viscous`` [N m s/rad]: viscous hub friction, ``hub.viscous_friction_nm_s_rad``.
 * ``torque_gain`` [N m/A]: motor torque constant times the drive efficiency (where the preset
   has ``motor.gear_efficiency``; the product is what a record determines), written as
   ``motor.torque_constant_nm_a``: the hub torque per ampere is ``N_r`` times it.
-* ``hub_coulomb`` [N m]: Coulomb hub friction, ``hub.coulomb_friction_nm``, offered only when
-  the installed flexlink_sim has that field (its plant then applies it; records with it are
-  simulated tick by tick).
+* ``hub_coulomb`` [N m]: Coulomb hub friction, ``hub.coulomb_friction_nm`` (the plant's
+  stick/slip rule), offered when the installed flexlink_sim has that field; not fitted unless
+  named in ``--free`` (a preset with it is simulated tick by tick, ~10x slower).
 * ``gauge_gain`` [1]: measurement scale of the strain-gauge channel, measured deflection =
   ``gauge_gain`` x the eq. 3.41 deflection of the model's root strain. In flexlink_sim the
   bridge's gain cancels in its own calibration, so this number is a calibration correction of
@@ -34,7 +36,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from flexlink_sim.params import HubParams, MotorParams, PlantParams
+from flexlink_sim.params import HubParams, LinkParams, MotorParams, PlantParams
 
 from flexlink_ident.errors import FitError
 
@@ -80,12 +82,23 @@ def _replace(p: PlantParams, section: str, **values: float) -> PlantParams:
     return dataclasses.replace(p, **{section: dataclasses.replace(getattr(p, section), **values)})
 
 
+_ROOT = "root_compliance_rad_nm" in {f.name for f in dataclasses.fields(LinkParams)}
+
+
 def _stiffness(p: PlantParams) -> float:
+    if _ROOT:
+        return float(p.link.static_stiffness_nm_rad)
     return 3.0 * p.link.EI / p.link.length_m
 
 
 def _put_stiffness(p: PlantParams, k: float) -> PlantParams:
-    E = k * p.link.length_m / (3.0 * p.link.area_moment_m4)
+    link = p.link
+    beam = 3.0 * link.EI / link.length_m
+    if _ROOT and k <= beam:  # the calibration parameter: a root spring in series, geometry kept
+        return _replace(p, "link", root_compliance_rad_nm=max(0.0, 1.0 / k - 1.0 / beam))
+    E = k * link.length_m / (3.0 * link.area_moment_m4)  # stiffer than the beam: scale EI
+    if _ROOT:
+        return _replace(p, "link", youngs_modulus_pa=E, root_compliance_rad_nm=0.0)
     return _replace(p, "link", youngs_modulus_pa=E)
 
 
@@ -183,14 +196,9 @@ NOT_AVAILABLE: dict[str, str] = {
 if "hub_coulomb" not in PARAMETERS:
     NOT_AVAILABLE["hub_coulomb"] = "flexlink_sim's plant has no Coulomb hub friction"
 
-DEFAULT_FREE: tuple[str, ...] = (
-    "stiffness",
-    "zeta1",
-    "hub_viscous",
-    *(("hub_coulomb",) if "hub_coulomb" in PARAMETERS else ()),
-    "torque_gain",
-    "gauge_gain",
-)
+#: Fitted unless ``--free`` says otherwise. ``hub_coulomb`` is opt-in: the plant's stick/slip
+#: rule makes every simulation tick by tick (~10x slower than the linear block evaluation).
+DEFAULT_FREE: tuple[str, ...] = ("stiffness", "zeta1", "hub_viscous", "torque_gain", "gauge_gain")
 
 
 def available_parameters() -> dict[str, FreeParameter]:
