@@ -9,23 +9,12 @@ from flexlink_ident.fit import modal_summary
 from flexlink_ident.frf import estimate_frf, log_decrement, pick_resonances
 from flexlink_ident.output import model_frf
 from flexlink_ident.simulate import ModelChoice
-from flexlink_sim.beam import amm_model
+from flexlink_sim.model import ModelConfig, build_beam
 from ident_support import simulated_record, truth_preset
 
 
 def _clamped_first_hz(p) -> float:  # the hub held still: the hub FRF's antiresonance
-    link = p.link
-    beam = amm_model(
-        2,
-        "clamped",
-        length_m=link.length_m,
-        EI=link.EI,
-        rho_A=link.rho_A,
-        hub_inertia=p.hub_inertia_kg_m2,
-        tip_mass=p.payload.tip_mass_kg,
-        tip_inertia=p.payload.tip_inertia_kg_m2,
-        modal_zeta=0.0,
-    )
+    beam = build_beam(p, ModelConfig(boundary="clamped", drive="torque"))
     return float(beam.frequencies_hz[0])
 
 
