@@ -14,6 +14,7 @@
     drive: current             # motor_drive carries i_ref [A] (linear current amplifier)
     sample_rate_hz: 1000.0     # thesis: 1 kHz (1 ms sample time)
     mode: realtime             # realtime | lockstep (flexlink up --mode)
+    continuous: false          # true: the 1 kHz loop runs from start-up, no episodes (realtime)
     noise_seed: 0              # seeded strain-gauge noise; -1 = noise-free sensors
     spin_margin_s: 0.00025
     thread_priority: 50        # SCHED_FIFO of the realtime tick loop (as ros2_control); 0: off
@@ -38,7 +39,8 @@
 /flexlink/controller:
   ros__parameters:
     law: tip_feedback          # tip_feedback (eq. 4.1) | state_feedback (Quanser 2DSFL); a gains file sets it
-    preset: link1              # the state feedback's link length L (alpha = y(L)/L); flexlink up --preset sets it
+    preset: link1              # the plant's: the state feedback's link length L (alpha = y(L)/L) and the limit switches that bound theta_d; flexlink up --preset sets it
+    continuous: false          # true: hold the hub at start-up, publish theta_d changes on setpoint
     theta_d: 0.0
     derivative_cutoff_hz: 50.0 # ASSUMED: the thesis gives no cut-off for its derivative filters
     output_limit_v: 10.0       # Q8 DAC range +-10 V

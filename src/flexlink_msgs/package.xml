@@ -3,7 +3,7 @@
 <package format="3">
   <name>flexlink_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the flexlink flexible-link robot arm: sensor readings, motor command and drive, plant ground truth, tuning progress, episode services. SI units.</description>
+  <description>Interfaces of the flexlink flexible-link robot arm: sensor readings, motor command and drive, plant ground truth, tuning progress, episode services, the MoveHub action. SI units.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,7 @@
 
   <depend>std_msgs</depend>
   <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>

@@ -117,9 +117,17 @@ def start_graph(
     gains: Path | None = GA_GAINS,
     params: dict[str, dict[str, Any]] | None = None,
     wait: bool = True,
+    continuous: bool = False,
+    collect: bool = True,
 ) -> RunningGraph:
-    """Start ``nodes`` as separate processes (or one composed process) and a client."""
-    opts = GraphOptions(mode=mode, composed=composed, record=False, gains=gains)
+    """Start ``nodes`` as separate processes (or one composed process) and a client.
+
+    ``continuous``: the continuous realtime mode (:class:`GraphOptions`), as ``flexlink up
+    --forever`` starts it. ``collect`` false: the client subscribes no 1 kHz topic of its own.
+    """
+    opts = GraphOptions(
+        mode=mode, composed=composed, record=False, gains=gains, continuous=continuous
+    )
     files = write_params(tmp, opts, params)
     args = ros_args(files)
     if composed:
@@ -135,7 +143,7 @@ def start_graph(
     launcher = Launcher(specs, stdout=out, stderr=out)
     launcher.start()
     context = init_context()
-    client = EpisodeClient(context=context)
+    client = EpisodeClient(context=context, collect=collect)
     executor = make_executor(context)
     executor.add_node(client)
     graph = RunningGraph(launcher, context, executor, client, files)

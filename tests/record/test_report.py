@@ -11,7 +11,7 @@ import pytest
 from conftest import Episode, make_episode, write_episode_bag
 from flexlink_bringup.cli import main as cli_main
 from flexlink_record.errors import ReportError
-from flexlink_record.report import load_episode, report_bag, write_report
+from flexlink_record.report import BagReport, load_episode, report_bag, write_report
 from flexlink_record.writer import BagWriter
 from flexlink_tuning.fitness import mise_fitness
 from flexlink_tuning.metrics import step_metrics
@@ -40,7 +40,7 @@ def test_report_overlays_bags_and_writes_json(tmp_path: Path, episode: Episode) 
     write_episode_bag(tmp_path / "GA", episode)
     write_episode_bag(tmp_path / "BFO", make_episode(wn=12.0))
     reports, data = write_report([tmp_path / "GA", tmp_path / "BFO"], tmp_path / "out")
-    assert [r.series.label for r in reports] == ["GA", "BFO"]
+    assert [r.series.label for r in reports if isinstance(r, BagReport)] == ["GA", "BFO"]
     for name in ("hub_angle.png", "tip_deflection.png", "tip_trajectory.png"):
         png = tmp_path / "out" / name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 from pathlib import Path
@@ -58,7 +59,8 @@ source "$WORK/install/setup.bash"
 echo "== executables"; ros2 pkg executables flexlink_sim; ros2 pkg executables flexlink_control
 echo "== interface"; ros2 interface show flexlink_msgs/msg/EncoderReading
 cd "$WORK"
-setsid ros2 launch flexlink_bringup sim.launch.py record:=false > "$WORK/launch.log" 2>&1 &
+setsid ros2 launch flexlink_bringup sim.launch.py record:=false continuous:=false \
+  > "$WORK/launch.log" 2>&1 &
 LAUNCH=$!
 echo $LAUNCH > "$WORK/launch.pid"
 trap 'kill -INT -- -$LAUNCH 2>/dev/null || true; ros2 daemon stop >/dev/null 2>&1 || true' EXIT
@@ -146,6 +148,101 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     assert "Double value is: 17.9569" in out
     assert "Setting parameter failed" in out
     assert "Set parameter successful" in out and "Double value is: 12.5" in out
+
+
+CONTINUOUS_SCRIPT = r"""
+set -eo pipefail
+source "$VERIFY_ROOT/env.sh"
+python -c "import scipy, yaml, psutil" 2>/dev/null || \
+  pip install -q --disable-pip-version-check scipy pyyaml psutil 2>&1 \
+  | grep -v '^WARNING: Location' || true
+cd "$REPO"
+colcon_build --base-paths src --build-base "$WORK/build" --install-base "$WORK/install" \
+  --event-handlers console_direct- > "$WORK/colcon.log" 2>&1 \
+  || { tail -30 "$WORK/colcon.log"; exit 1; }
+source "$WORK/install/setup.bash"
+cd "$WORK"
+# the default: continuous, streaming from start-up, no service call
+setsid ros2 launch flexlink_bringup sim.launch.py record:=false > "$WORK/launch.log" 2>&1 &
+LAUNCH=$!
+echo $LAUNCH > "$WORK/launch.pid"
+trap 'kill -INT -- -$LAUNCH 2>/dev/null || true; ros2 daemon stop >/dev/null 2>&1 || true' EXIT
+for _ in $(seq 120); do
+  ros2 topic list 2>/dev/null | grep -q '^/flexlink/encoder$' && break; sleep 0.5
+done
+echo "== hz"
+timeout -s INT 10 ros2 topic hz /flexlink/encoder --window 500 2>&1 | grep 'average rate' || true
+for attempt in 1 2 3; do
+  # re-enable first: on a busy machine a stall may have tripped the 10 ms watchdog
+  timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
+    > /dev/null
+  echo "== param set"; timeout 30 ros2 param set /flexlink/controller theta_d 0.3
+  sleep 4
+  echo "== echo"
+  timeout 20 ros2 topic echo --once /flexlink/encoder flexlink_msgs/msg/EncoderReading \
+    | tee "$WORK/echo.txt"
+  awk '/angle_rad:/ { d = $2 - 0.3; if (d < 0) d = -d; exit !(d <= 0.006) }' "$WORK/echo.txt" \
+    && break
+done
+echo "== action"
+timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
+  > /dev/null
+timeout 60 ros2 action send_goal /flexlink/controller/move_hub flexlink_msgs/action/MoveHub \
+  "{target_angle_rad: 0.5, tolerance_rad: 0.0, timeout_s: 20.0}"
+kill -INT -- -$LAUNCH
+for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
+kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
+trap - EXIT
+ros2 daemon stop >/dev/null 2>&1 || true
+echo "== done"
+"""
+
+
+@pytest.mark.timeout(900)  # the colcon build alone took more than 5 min on the loaded machine
+def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
+    """The default launch streams at ~1 kHz; ros2 param set and ros2 action send_goal move it."""
+    env = {
+        "HOME": str(Path.home()),
+        "PATH": "/usr/local/bin:/usr/bin:/bin",
+        "VERIFY_ROOT": str(VERIFY_ROOT),
+        "REPO": str(ROOT),
+        "WORK": str(tmp_path),
+        "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+    try:
+        result = subprocess.run(
+            ["bash", "-c", CONTINUOUS_SCRIPT],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=850,
+            check=False,
+        )
+    finally:  # the launch runs in its own session: never leave it behind, whatever happened
+        pid_file = tmp_path / "launch.pid"
+        if pid_file.exists():
+            with contextlib.suppress(ProcessLookupError, ValueError):
+                os.killpg(int(pid_file.read_text()), signal.SIGKILL)
+        subprocess.run(
+            ["bash", "-c", 'source "$VERIFY_ROOT/env.sh"; ros2 daemon stop'],
+            env=env,
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out[-4000:]
+    rates = [float(m) for m in re.findall(r"average rate: ([0-9.]+)", out)]
+    assert rates, out[-4000:]
+    # ros2 topic hz, a Python subscriber, under-counts when it falls behind on a busy machine
+    assert 800.0 < max(rates) < 1200.0, rates
+    angles = [float(m) for m in re.findall(r"angle_rad: (-?[0-9.e-]+)", out)]
+    assert angles and abs(angles[-1] - 0.3) <= 0.02 * 0.3, angles
+    assert "Goal accepted" in out, out[-4000:]
+    assert "settled: true" in out and "SUCCEEDED" in out, out[-4000:]
+    settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)", out)
+    assert settling is not None and 0.0 < float(settling.group(1)) < 20.0, out[-4000:]
 
 
 def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:

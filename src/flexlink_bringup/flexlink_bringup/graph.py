@@ -39,6 +39,10 @@ __all__ = [
 #: Namespace of every flexlink node (docs/plant-interface.md).
 NAMESPACE = "/flexlink"
 
+#: SCHED_FIFO priority of the controller's and the amplifier's threads in continuous mode (below
+#: the plant's tick loop, 50, as ros2_control's controller manager).
+CONTINUOUS_PRIORITY = 40
+
 #: ``--plant`` choices: the executable that offers the plant interface.
 PLANTS: dict[str, tuple[str, str]] = {
     "sim": ("flexlink_sim", "plant"),
@@ -75,6 +79,9 @@ class GraphOptions:
         The graph's id (parameter ``graph_id`` of plant, amplifier and controller: their
         ``motor_voltage``/``motor_drive`` carry it and other graphs' are ignored); 0 leaves the
         nodes' default.
+    continuous : bool
+        Continuous realtime mode: the plant's loop runs from start-up, the controller holds the
+        hub and follows ``theta_d`` live (no episodes; docs/use-like-a-robot.md).
     """
 
     mode: str = "realtime"
@@ -90,11 +97,14 @@ class GraphOptions:
     scenario: str = "run"
     graph_file: Path | None = None
     graph_id: int = 0
+    continuous: bool = False
 
     def validate(self) -> None:
         """Raise ValueError naming the bad option."""
         if self.mode not in ("realtime", "lockstep"):
             raise ValueError(f"mode {self.mode!r} is not one of realtime, lockstep")
+        if self.continuous and self.mode != "realtime":
+            raise ValueError(f"continuous mode needs mode realtime, not {self.mode!r}")
         if self.plant not in PLANTS:
             raise ValueError(f"plant {self.plant!r} is not one of {', '.join(PLANTS)}")
         if self.model is not None and self.model not in ("amm", "fem"):
@@ -253,23 +263,31 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
     """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
 
     Sets the plant's ``mode`` (and ``preset``/``model`` when given; the preset also for the
-    controller, whose state feedback needs the link length), ``use_sim_time`` of the
-    controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``) and,
-    when ``opts.graph_id`` is not 0, every graph node's ``graph_id``.
+    controller, whose state feedback needs the link length and whose ``theta_d`` the limit
+    switches bound), ``use_sim_time`` of the controller and amplifier (true in lockstep: their
+    clocks follow the plant's ``/clock``), ``continuous`` of plant and controller (continuous:
+    also ``thread_priority`` :data:`CONTINUOUS_PRIORITY` of controller and amplifier) and, when
+    ``opts.graph_id`` is not 0, every graph node's ``graph_id``.
     """
     sim_time = opts.mode == "lockstep"
-    plant: dict[str, Any] = {"mode": opts.mode}
+    plant: dict[str, Any] = {"mode": opts.mode, "continuous": opts.continuous}
+    controller: dict[str, Any] = {
+        "use_sim_time": sim_time,
+        "strict_tick_order": sim_time,
+        "continuous": opts.continuous,
+    }
     if opts.preset is not None:
         plant["preset"] = opts.preset
+        controller["preset"] = opts.preset
     if opts.model is not None:
         plant["model"] = opts.model
-    controller: dict[str, Any] = {"use_sim_time": sim_time, "strict_tick_order": sim_time}
-    if opts.preset is not None:
-        controller["preset"] = opts.preset  # the state feedback's link length
+    amplifier: dict[str, Any] = {"use_sim_time": sim_time}
+    if opts.continuous:  # answers on time for a whole run, on a busy machine too
+        controller["thread_priority"] = amplifier["thread_priority"] = CONTINUOUS_PRIORITY
     body: dict[str, dict[str, Any]] = {
         "plant" if opts.plant == "sim" else "driver": plant,
         "controller": controller,
-        "amplifier": {"use_sim_time": sim_time},
+        "amplifier": amplifier,
     }
     if opts.graph_id:
         for values in body.values():

@@ -1,16 +1,21 @@
 """The 1 kHz flexlink graph for a full ROS 2 install: plant (or driver), amplifier, controller,
 recorder and optionally the Foxglove bridge, from the same YAML as ``flexlink up``.
 
+    ros2 launch flexlink_bringup sim.launch.py
     ros2 launch flexlink_bringup sim.launch.py mode:=lockstep gains:=/path/to/thesis_bfo.yaml
     ros2 launch flexlink_bringup sim.launch.py plant:=driver record:=false view:=true
 
-Arguments: ``mode`` (realtime|lockstep), ``model`` (amm|fem), ``preset`` (link1|link2|path),
-``gains`` (ROS parameter file, default the thesis' GA gains), ``record`` (true|false),
-``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver), ``view`` (true|false).
-The graph waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episode``), like
-``flexlink up --forever``. When the plant, amplifier or controller exits, the whole launch shuts
-down (no half graph left running). The nodes run with the middleware settings of ``flexlink up``
-(``flexlink_bringup.graph.graph_environment``: the Fast DDS transport profile
+Arguments: ``mode`` (realtime|lockstep), ``continuous`` (true|false), ``model`` (amm|fem),
+``preset`` (link1|link2|path), ``gains`` (ROS parameter file, default the thesis' GA gains),
+``record`` (true|false), ``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver),
+``view`` (true|false). By default (realtime, ``continuous:=true``) the graph runs continuously,
+like ``flexlink up --forever``: the sensors stream at 1 kHz from start-up, the controller holds
+the hub and follows ``/flexlink/setpoint``, its ``theta_d`` parameter and its ``move_hub``
+action (docs/use-like-a-robot.md). With ``continuous:=false`` or ``mode:=lockstep`` the graph
+waits for episodes (``/flexlink/plant/reset_episode`` and ``run_episode``), like
+``flexlink up --forever --episodes``. When the plant, amplifier or controller exits, the whole
+launch shuts down (no half graph left running). The nodes run with the middleware settings of
+``flexlink up`` (``flexlink_bringup.graph.graph_environment``: the Fast DDS transport profile
 ``config/fastdds.xml``, unless you chose Fast DDS profiles yourself).
 
 One graph per domain, as ``flexlink up``: the launch first listens ``discovery_wait`` seconds
@@ -21,7 +26,7 @@ and refuses to start when it sees one; the graph's plant, amplifier and controll
 
 import os
 
-from flexlink_bringup.graph import graph_environment, new_graph_id
+from flexlink_bringup.graph import CONTINUOUS_PRIORITY, graph_environment, new_graph_id
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable, Shutdown
 from launch.conditions import IfCondition
@@ -59,7 +64,18 @@ def generate_launch_description() -> LaunchDescription:
     lockstep = PythonExpression(["'", mode, "' == 'lockstep'"])
     graph = {"graph_id": new_graph_id()}
     sim_time = {"use_sim_time": lockstep, **graph}
-    plant_overrides = {"mode": mode, "model": model, "preset": preset, **graph}
+    continuous = PythonExpression(
+        ["'", LaunchConfiguration("continuous"), "' == 'true' and '", mode, "' == 'realtime'"]
+    )
+    # continuous: controller and amplifier answer on time on a busy machine (graph.py)
+    priority = PythonExpression([str(CONTINUOUS_PRIORITY), " if ", continuous, " else 0"])
+    plant_overrides = {
+        "mode": mode,
+        "model": model,
+        "preset": preset,
+        "continuous": continuous,
+        **graph,
+    }
 
     args = [
         DeclareLaunchArgument(
@@ -67,6 +83,13 @@ def generate_launch_description() -> LaunchDescription:
             default_value="realtime",
             choices=["realtime", "lockstep"],
             description="realtime: 1 kHz wall clock; lockstep: tick by tick",
+        ),
+        DeclareLaunchArgument(
+            "continuous",
+            default_value="true",
+            choices=["true", "false"],
+            description="realtime: run the 1 kHz loop from start-up and follow the setpoint live "
+            "(false: wait for episodes)",
         ),
         DeclareLaunchArgument(
             "model",
@@ -130,7 +153,7 @@ def generate_launch_description() -> LaunchDescription:
             name="driver",
             on_exit=Shutdown(reason="the driver exited"),
             namespace=NAMESPACE,
-            parameters=[graph_yaml, {"mode": mode, **graph}],
+            parameters=[graph_yaml, {"mode": mode, "continuous": continuous, **graph}],
             output="screen",
             condition=IfCondition(PythonExpression(["'", plant, "' == 'driver'"])),
         ),
@@ -140,7 +163,7 @@ def generate_launch_description() -> LaunchDescription:
             name="amplifier",
             on_exit=Shutdown(reason="the amplifier exited"),
             namespace=NAMESPACE,
-            parameters=[graph_yaml, sim_time],
+            parameters=[graph_yaml, sim_time, {"thread_priority": priority}],
             output="screen",
         ),
         Node(
@@ -150,7 +173,17 @@ def generate_launch_description() -> LaunchDescription:
             on_exit=Shutdown(reason="the controller exited"),
             namespace=NAMESPACE,
             output="screen",
-            parameters=[graph_yaml, gains, sim_time, {"strict_tick_order": lockstep}],
+            parameters=[
+                graph_yaml,
+                gains,
+                sim_time,
+                {
+                    "strict_tick_order": lockstep,
+                    "continuous": continuous,
+                    "preset": preset,
+                    "thread_priority": priority,
+                },
+            ],
         ),
         Node(
             package="flexlink_record",
@@ -161,7 +194,9 @@ def generate_launch_description() -> LaunchDescription:
             parameters=[
                 {
                     "output_dir": LaunchConfiguration("runs_dir"),
-                    "scenario": PythonExpression(["'", mode, "_launch'"]),
+                    "scenario": PythonExpression(
+                        ["'", mode, "_continuous' if ", continuous, " else '", mode, "_launch'"]
+                    ),
                 }
             ],
             condition=IfCondition(LaunchConfiguration("record")),

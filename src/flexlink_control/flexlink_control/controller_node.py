@@ -33,6 +33,17 @@ angle and the strain-gauge tip deflection of the same tick.
   excitation off for the rest of the episode when the measured hub angle leaves
   +-``excitation_hub_limit_rad`` or the tip deflection exceeds ``excitation_deflection_limit_m``
   (open loop: 0 V from then on). Set between episodes; it restarts at every episode's tick 0.
+- A ``theta_d`` beyond the limit switches of ``preset`` (``limits.low_rad``/``high_rad``) is
+  refused with the reason, whether it comes as a parameter, a ``setpoint`` message or a move.
+
+Continuous mode (``continuous: true``; docs/use-like-a-robot.md): the plant streams from start-up
+and this node holds the hub where its first reading finds it (``theta_d`` := that encoder
+angle). Every ``theta_d`` change that does not come from the ``setpoint`` topic (a parameter, a
+move, the hold) is published on ``setpoint`` (latched), so a recording holds every target. The
+action ``~/move_hub`` (flexlink_msgs/action/MoveHub) sets ``theta_d``, sends the hub angle and
+tip deflection as feedback and answers settled or not, with the Table 4.1 metrics of the move
+(:mod:`flexlink_control.move`). A new goal, or a ``theta_d`` change from elsewhere, ends the
+running move (not settled); a cancelled move holds the hub where it is.
 """
 
 from __future__ import annotations
@@ -41,6 +52,7 @@ import math
 import sys
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -52,16 +64,21 @@ from flexlink_sim.node_support import (
     ParamSpec,
     declare_parameters,
     diagnostic_status,
+    fifo_process,
     run_nodes,
     validate_parameters,
 )
 from flexlink_sim.params import load_preset
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 from flexlink_control.excitation import Excitation, ExcitationError, ExcitationSpec
 from flexlink_control.law import LAWS, make_controller
+from flexlink_control.move import MoveResult, MoveTracker, resolve_goal
 from flexlink_control.state_feedback import (
     QUANSER_ALPHA_FILTER,
     QUANSER_RATE_FILTER,
@@ -69,6 +86,7 @@ from flexlink_control.state_feedback import (
     StateFeedbackGains,
 )
 from flexlink_control.tip_feedback import TipFeedbackGains
+from flexlink_msgs.action import MoveHub
 from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
 
 __all__ = ["CONTROLLER_PARAMS", "ControllerNode", "main"]
@@ -85,7 +103,8 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "preset",
         "link1",
-        "physical preset the state feedback takes the link length L from (alpha = y(L) / L)",
+        "physical preset (the plant's): the state feedback takes the link length L from it "
+        "(alpha = y(L) / L), and its limit switches (limits.low_rad, high_rad) bound theta_d",
         read_only=True,
     ),
     ParamSpec(
@@ -221,7 +240,29 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         high=1.0,
     ),
     GRAPH_ID_PARAM,
+    ParamSpec(
+        "thread_priority",
+        0,
+        "SCHED_FIFO priority of every thread of this process (0: normal scheduling), so "
+        "commands are answered on time on a busy machine; continuous mode sets 40; without "
+        "CAP_SYS_NICE or an rtprio limit a warning and no change",
+        low=0,
+        high=99,
+        read_only=True,
+    ),
+    ParamSpec(
+        "continuous",
+        False,
+        "continuous mode: hold the hub angle of the first reading, publish every theta_d change "
+        "on setpoint (the plant streams from start-up)",
+        read_only=True,
+    ),
 )
+
+_THETA_D = next(spec for spec in CONTROLLER_PARAMS if spec.name == "theta_d")
+
+#: Feedback of a running move goes out every this many answered ticks (50 Hz at 1 kHz).
+_FEEDBACK_EVERY = 20
 
 _GAINS = ("kp", "kd", "kf")
 _SF_GAINS = ("k_theta", "k_alpha", "k_theta_dot", "k_alpha_dot")
@@ -249,6 +290,18 @@ class ControllerNode(Node):
         self.strict = bool(v["strict_tick_order"])
         self.excitation: Excitation | None = None
         self._make_excitation()
+        self.continuous = bool(v["continuous"])
+        preset = load_preset(str(v["preset"]))
+        self.limits = (float(preset.limits.low_rad), float(preset.limits.high_rad))
+        self.link_length_m = float(preset.link.length_m)
+        self.encoder_count_rad = 2.0 * math.pi / float(preset.encoder.counts_per_rev)
+        reason = self._limit_reason(self.theta_d)
+        if reason is not None:
+            raise ValueError(f"parameter {reason}")
+        self.hold_pending = self.continuous  # continuous: theta_d := the first reading's angle
+        self._from_topic = False  # a theta_d change in progress came from the setpoint topic
+        self.last_theta = math.nan
+        self.last_y = math.nan
         # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
         self.pending: dict[tuple[int, int], list[Any]] = {}
         # the command of each recent tick, by (tick, stamp): a repeated tick gets it again
@@ -268,6 +321,8 @@ class ControllerNode(Node):
             "refused_parameters": 0,
             "saturated": 0,
             "excitation_trips": 0,
+            "moves": 0,
+            "moves_settled": 0,
         }
         self.last_refusal = ""
         self.pub_cmd = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
@@ -275,6 +330,18 @@ class ControllerNode(Node):
         self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
         self.create_subscription(StrainGaugeReading, "strain_gauge", self._on_strain, SENSOR_QOS)
         self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
+        self.pub_setpoint = self.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
+        # The running move of the move_hub action: goal handle, tracker, done future.
+        self.move: _Move | None = None
+        self.action = ActionServer(
+            self,
+            MoveHub,
+            "~/move_hub",
+            execute_callback=self._execute_move,
+            goal_callback=lambda _goal: GoalResponse.ACCEPT,
+            handle_accepted_callback=self._accept_move,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+        )
         self.create_timer(
             float(v["diagnostics_period_s"]),
             self._publish_diagnostics,
@@ -282,6 +349,9 @@ class ControllerNode(Node):
         )
         gains = " ".join(f"{k}={v[k]}" for k in self.gain_names)
         self.get_logger().info(f"controller ready: law={self.law} {gains} theta_d={self.theta_d}")
+        refused = fifo_process(int(v["thread_priority"]))
+        if refused is not None:
+            self.get_logger().warning(refused)
 
     # ------------------------------------------------------------------ parameters
     def _make_excitation(self) -> None:
@@ -300,6 +370,19 @@ class ControllerNode(Node):
             output_limit_v=float(v["output_limit_v"]),
         )
 
+    def _theta_d_reason(self, theta_d: float) -> str | None:
+        """Why ``theta_d`` [rad] is refused (not finite, out of range, beyond the limits)."""
+        return _THETA_D.check(theta_d) or self._limit_reason(theta_d)
+
+    def _limit_reason(self, theta_d: float) -> str | None:
+        low, high = self.limits
+        if math.isfinite(theta_d) and not low <= theta_d <= high:
+            return (
+                f"theta_d={theta_d!r} is beyond the limit switches [{low}, {high}] rad of preset "
+                f"{self.values['preset']}"
+            )
+        return None
+
     def _on_set_parameters(self, params: Sequence[Parameter]) -> Any:
         result = validate_parameters(CONTROLLER_PARAMS, params)
         if result.successful:
@@ -310,6 +393,11 @@ class ControllerNode(Node):
                     except ExcitationError as exc:
                         result.successful = False
                         result.reason = f"excitation: {exc}"
+                elif p.name == "theta_d":
+                    reason = self._limit_reason(float(p.value))
+                    if reason is not None:
+                        result.successful = False
+                        result.reason = reason
         if not result.successful:
             self.counters["refused_parameters"] += 1
             self.last_refusal = result.reason
@@ -323,7 +411,7 @@ class ControllerNode(Node):
                 self.values[p.name] = float(p.value)
                 changed = p.name in self.gain_names or changed
             elif p.name == "theta_d":
-                self.theta_d = float(p.value)
+                self._set_theta_d(float(p.value))
             elif p.name.startswith("excitation"):
                 self.values[p.name] = p.value
                 self._make_excitation()
@@ -342,7 +430,32 @@ class ControllerNode(Node):
             self.last_refusal = f"setpoint hub_angle_rad={value!r} is not finite"
             self.get_logger().warning(self.last_refusal)
             return
-        self.set_parameters([Parameter("theta_d", Parameter.Type.DOUBLE, value)])
+        reason = self._theta_d_reason(value)
+        if reason is not None:
+            self.counters["refused_parameters"] += 1
+            self.last_refusal = f"setpoint refused: {reason}"
+            self.get_logger().warning(self.last_refusal)
+            return
+        self._from_topic = True
+        try:
+            self.set_parameters([Parameter("theta_d", Parameter.Type.DOUBLE, value)])
+        finally:
+            self._from_topic = False
+
+    def _set_theta_d(self, value: float) -> None:
+        """Take a new theta_d (validated); continuous: publish it, end a move aiming elsewhere."""
+        if value == self.theta_d and not self.hold_pending:
+            return
+        self.theta_d = value
+        self.hold_pending = False
+        move = self.move
+        if move is not None and value != move.tracker.goal.target_rad:
+            self._end_move(False, f"theta_d changed to {value} rad by another command")
+        if self.continuous and not self._from_topic:
+            msg = Setpoint(hub_angle_rad=value, tip_position_m=self.link_length_m * value)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = "hub"
+            self.pub_setpoint.publish(msg)
 
     # ------------------------------------------------------------------ readings
     @staticmethod
@@ -402,6 +515,10 @@ class ControllerNode(Node):
                 # the (noise-free) encoder angle and zero deflection.
                 self.controller.reset(theta, 0.0)
                 self.need_reset = False
+            if self.hold_pending:  # continuous: hold the hub where the first reading finds it
+                self.set_parameters([Parameter("theta_d", Parameter.Type.DOUBLE, theta)])
+                self.hold_pending = False
+            self.last_theta, self.last_y = theta, y
             u = self.controller.step_one(theta, y, self.theta_d)
             exc = self.excitation
             if exc is not None:
@@ -427,6 +544,8 @@ class ControllerNode(Node):
                 del self.pending[old]
         self.counters["answers"] += 1
         self._publish_command(*answer)
+        if self.move is not None and math.isfinite(theta) and math.isfinite(y):
+            self._track_move(stamp_ns * 1e-9, theta, y)
         if self.strict:  # a deferred next tick may be complete now
             for nxt, (e, g) in list(self.pending.items()):
                 if nxt[0] == tick + 1 and nxt[1] > stamp_ns and e is not None and g is not None:
@@ -440,6 +559,106 @@ class ControllerNode(Node):
         cmd.tick = tick
         cmd.voltage_v = voltage_v
         self.pub_cmd.publish(cmd)
+
+    # ------------------------------------------------------------------ move_hub action
+    def _accept_move(self, goal_handle: ServerGoalHandle) -> None:
+        """End the running move (not settled) when a new goal comes, then execute the new one."""
+        if self.move is not None:
+            self._end_move(False, "preempted by a new move_hub goal")
+        goal_handle.execute()
+
+    async def _execute_move(self, goal_handle: ServerGoalHandle) -> MoveHub.Result:
+        req = goal_handle.request
+        start = self.last_theta
+        if not math.isfinite(start):
+            return self._finish(goal_handle, MoveResult(False, "no encoder reading yet", 0.0,
+                                                        start, self.last_y))  # fmt: skip
+        try:
+            goal = resolve_goal(
+                float(req.target_angle_rad),
+                float(req.tolerance_rad),
+                float(req.timeout_s),
+                start,
+                resolution_rad=self.encoder_count_rad,
+            )
+        except ValueError as exc:
+            return self._finish(goal_handle, MoveResult(False, str(exc), 0.0, start, self.last_y))
+        reason = self._theta_d_reason(goal.target_rad)
+        if reason is None:
+            result = self.set_parameters(
+                [Parameter("theta_d", Parameter.Type.DOUBLE, goal.target_rad)]
+            )[0]
+            reason = None if result.successful else result.reason
+        if reason is not None:
+            refusal = MoveResult(False, f"refused: {reason}", 0.0, start, self.last_y)
+            return self._finish(goal_handle, refusal)
+        self.counters["moves"] += 1
+        done: Future = Future()
+        self.move = _Move(goal_handle, MoveTracker(goal, self.link_length_m), done)
+        self.get_logger().info(
+            f"move_hub: {start:.4f} -> {goal.target_rad} rad (tolerance {goal.tolerance_rad:.4g} "
+            f"rad, timeout {goal.timeout_s} s)"
+        )
+        await done
+        return self._finish(goal_handle, done.result())
+
+    def _track_move(self, t_s: float, theta: float, y: float) -> None:
+        move = self.move
+        if move is None:
+            return
+        if move.handle.is_cancel_requested:
+            # Hold where the hub is now; the move ends not settled.
+            self._end_move(False, "cancelled: holding the hub at its current angle")
+            self.set_parameters([Parameter("theta_d", Parameter.Type.DOUBLE, theta)])
+            return
+        state = move.tracker.add(t_s, theta, y)
+        move.ticks += 1
+        if move.ticks % _FEEDBACK_EVERY == 0:
+            fb = MoveHub.Feedback(
+                hub_angle_rad=theta, tip_deflection_m=y, elapsed_s=move.tracker.elapsed_s
+            )
+            move.handle.publish_feedback(fb)
+        if state == "settled":
+            self._end_move(True, "settled")
+        elif state == "timeout":
+            self._end_move(
+                False, f"not settled within {move.tracker.goal.timeout_s} s (still moving)"
+            )
+
+    def _end_move(self, settled: bool, message: str) -> None:
+        move, self.move = self.move, None
+        if move is None:
+            return
+        if settled:
+            self.counters["moves_settled"] += 1
+        move.done.set_result(move.tracker.result(settled, message))
+
+    def _finish(self, goal_handle: ServerGoalHandle, r: MoveResult) -> MoveHub.Result:
+        """Fill the action's result from ``r`` and set the goal's terminal state."""
+        nan = math.nan
+        tip, hub = r.tip, r.hub
+        out = MoveHub.Result(
+            settled=r.settled,
+            message=r.message,
+            elapsed_s=r.elapsed_s,
+            final_hub_angle_rad=r.final_hub_angle_rad,
+            final_tip_deflection_m=r.final_tip_deflection_m,
+            settling_time_s=tip.settling_time_s if tip else nan,
+            rise_time_s=tip.rise_time_s if tip else nan,
+            peak_time_s=tip.peak_time_s if tip else nan,
+            overshoot_pct=tip.overshoot_pct if tip else nan,
+            steady_state_error_m=tip.steady_state_error if tip else nan,
+            hub_settling_time_s=hub.settling_time_s if hub else nan,
+            hub_overshoot_pct=hub.overshoot_pct if hub else nan,
+        )
+        if r.settled:
+            goal_handle.succeed()
+        elif goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        self.get_logger().info(f"move_hub: {r.message} after {r.elapsed_s:.3f} s")
+        return out
 
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = dict(self.counters)
@@ -457,6 +676,16 @@ class ControllerNode(Node):
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(arr)
+
+
+@dataclass
+class _Move:
+    """The running move: its goal handle, tracker, and the future its execute callback awaits."""
+
+    handle: ServerGoalHandle
+    tracker: MoveTracker
+    done: Future
+    ticks: int = 0
 
 
 def main(args: list[str] | None = None) -> int:

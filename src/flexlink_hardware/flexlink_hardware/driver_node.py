@@ -34,7 +34,7 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
-from flexlink_sim.plant_node import PlantNode, _stamp
+from flexlink_sim.plant_node import CONTINUOUS_REFUSAL, PlantNode, _stamp
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
@@ -457,6 +457,8 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
                 f"initial_hub_angle_rad={theta0!r} is outside the limit switches "
                 f"({lim.low_rad}, {lim.high_rad}) rad"
             )
+        elif self.continuous:
+            response.message = CONTINUOUS_REFUSAL
         elif self.running:
             response.message = "an episode is running"
         elif self.io is None or not self.io.enabled:
@@ -498,7 +500,25 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             self.get_logger().warning(f"reset_episode refused: {response.message}")
         return response
 
-    def run_episode(self, n_ticks: int) -> dict[str, Any]:
+    def _run_continuous(self) -> None:
+        """Plant node hook (``continuous``): the realtime loop from where homing left the hub.
+
+        Needs the node active (``autostart``); a fault ends the loop with the output zeroed and
+        the amplifier disabled, and the node stays up, unconfigured, until reconfigured.
+        """
+        if self.io is None or not self.io.enabled:
+            self.get_logger().error(
+                f"continuous: the driver is not active (fault: {self.fault or 'none'}); no loop"
+            )
+            return
+        self.tick = 0
+        self.get_logger().info("continuous: the 1 kHz loop runs from now until shutdown")
+        stats = self.run_episode(sys.maxsize, wait_for_drive=False)
+        self.get_logger().info(
+            f"continuous loop ended after {stats['ticks']} ticks ({stats['reason'] or 'ok'})"
+        )
+
+    def run_episode(self, n_ticks: int, *, wait_for_drive: bool = True) -> dict[str, Any]:
         """Plant node episode loop; a fault ends it with ``success=false`` and the reason.
 
         The output is zeroed when the episode ends: a real board's DAC holds its last value, and
@@ -506,7 +526,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         """
         t0 = time.perf_counter()
         try:
-            stats = super().run_episode(n_ticks)
+            stats = super().run_episode(n_ticks, wait_for_drive=wait_for_drive)
             if self.io is not None:
                 self.io.write_volts(0.0)
             return stats

@@ -13,7 +13,13 @@ Everything comes from what was *measured* and recorded (read only through
 
 An episode is a run of ticks (see :func:`flexlink_record.info.episode_starts`: a reset sets the
 tick back to 0; resent readings are duplicates, the first copy counts); a bag holding several
-reports the last one unless told otherwise. The metrics are
+reports the last one unless told otherwise.
+
+A continuous run (docs/use-like-a-robot.md) is one long episode with several *moves*: every
+``Setpoint`` recorded during the episode whose value differs from the one before starts a move,
+which lasts until the next one (or the end); :func:`report_moves` gives one Table 4.1 row per
+move, its time axis and initial value from the move's first reading (a setpoint within one
+encoder count of the hub angle, like the controller's hold at start-up, is no move). The metrics are
 :func:`flexlink_tuning.metrics.step_metrics` (rise 10-90 %, settling 2 %, peak time, overshoot,
 steady-state error) of the tip position towards ``L * theta_d`` (Table 4.1) and of the hub angle
 towards ``theta_d``; the fitness is :func:`flexlink_tuning.fitness.mise_fitness` (eq. 4.2).
@@ -24,7 +30,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
@@ -44,10 +50,13 @@ __all__ = [
     "STRAIN_TYPE",
     "BagReport",
     "EpisodeSeries",
+    "MoveReport",
+    "format_moves",
     "format_reports",
     "load_episode",
     "plot_reports",
     "report_bag",
+    "report_moves",
     "write_report",
 ]
 
@@ -84,6 +93,12 @@ class EpisodeSeries:
         The episode's length announced by its setpoint (``duration_s / dt``); None: unknown.
     missing_ticks : int
         Ticks of the episode's range ``0..last`` not in both sensor streams.
+    log_time_ns : ndarray of int64
+        The recorder's receive time of each sample's encoder reading [ns].
+    setpoints : tuple of (int, float, float)
+        Every recorded ``Setpoint`` of the bag: (log time [ns], theta_d [rad], L theta_d [m]).
+    resolution_rad : float
+        One encoder count, 2 pi / counts per revolution [rad] (0: unknown).
     """
 
     label: str
@@ -100,6 +115,9 @@ class EpisodeSeries:
     first_tick: int = 0
     expected_ticks: int | None = None
     missing_ticks: int = 0
+    log_time_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    setpoints: tuple[tuple[int, float, float], ...] = ()
+    resolution_rad: float = 0.0
 
     @property
     def truncated(self) -> bool:
@@ -258,6 +276,7 @@ def load_episode(
         enc: list[tuple[int, int, float, int]] = []
         sg: list[tuple[int, float]] = []
         setpoints: list[tuple[int, float, float, float]] = []
+        counts_per_rev = 0
         topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
         for message, decoded in reader.decoded(topics):
             if message.topic == enc_topic:
@@ -265,6 +284,7 @@ def load_episode(
                 stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
                 enc.append((int(decoded.tick), stamp_ns, float(decoded.angle_rad),
                             message.log_time_ns))  # fmt: skip
+                counts_per_rev = counts_per_rev or int(decoded.counts_per_rev)
             elif message.topic == sg_topic:
                 sg.append((read_tick(message.data)[0], float(decoded.tip_deflection_m)))
             else:
@@ -355,6 +375,9 @@ def load_episode(
         first_tick=int(common[0]),
         expected_ticks=expected,
         missing_ticks=int(common[-1]) + 1 - int(common.size),
+        log_time_ns=np.array([r[3] for r in e_rows], dtype=np.int64),
+        setpoints=tuple((s[0], s[1], s[2]) for s in setpoints),
+        resolution_rad=2.0 * math.pi / counts_per_rev if counts_per_rev > 0 else 0.0,
     )
 
 
@@ -369,6 +392,147 @@ def report_bag(path: str | Path, **kwargs: Any) -> BagReport:
         gone = dict.fromkeys(WHOLE_EPISODE_METRICS, math.nan)
         tip, hub, fitness = replace(tip, **gone), replace(hub, **gone), math.nan
     return BagReport(str(path), s, tip, hub, fitness)
+
+
+@dataclass(frozen=True)
+class MoveReport:
+    """Table 4.1 of one move of a continuous run (a setpoint change); times from its start.
+
+    Attributes
+    ----------
+    bag, label : str
+        The bag and its legend text.
+    index : int
+        Move number in the bag (0 = first).
+    start_s : float
+        Time of the move's first reading from the episode's first reading [s].
+    duration_s : float
+        Time to the move's last reading (the next move's start, or the end) [s].
+    from_rad, theta_d_rad : float
+        Hub angle at the start [rad] and the move's setpoint [rad].
+    link_length_m : float
+        L [m].
+    tip, hub : StepMetrics
+        Of the tip position towards ``L theta_d`` and of the hub angle towards ``theta_d``.
+    fitness_m2s : float
+        Eq. 4.2 of the move's tip position [m^2 s].
+    """
+
+    bag: str
+    label: str
+    index: int
+    start_s: float
+    duration_s: float
+    from_rad: float
+    theta_d_rad: float
+    link_length_m: float
+    tip: StepMetrics
+    hub: StepMetrics
+    fitness_m2s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return a JSON-ready dict (NaN -> None)."""
+
+        def clean(d: dict[str, float]) -> dict[str, float | None]:
+            return {k: (None if not math.isfinite(v) else v) for k, v in d.items()}
+
+        return {
+            "bag": self.bag,
+            "label": self.label,
+            "move": self.index,
+            "start_s": self.start_s,
+            "duration_s": self.duration_s,
+            "from_rad": self.from_rad,
+            "theta_d_rad": self.theta_d_rad,
+            "link_length_m": self.link_length_m,
+            "tip_target_m": self.link_length_m * self.theta_d_rad,
+            "tip": clean(self.tip.as_dict()),
+            "hub": clean(self.hub.as_dict()),
+            "fitness_m2s": self.fitness_m2s if math.isfinite(self.fitness_m2s) else None,
+        }
+
+
+def report_moves(path: str | Path, **kwargs: Any) -> list[MoveReport]:
+    """Return one :class:`MoveReport` per move of an episode (see the module docstring).
+
+    ``kwargs`` are those of :func:`load_episode` (the episode is read with ``allow_partial``: a
+    continuous run's recording seldom begins at tick 0, and each move has its own time axis).
+    An episode without a setpoint change inside it gives an empty list.
+    """
+    kwargs = {**kwargs, "allow_partial": True}
+    kwargs.pop("theta_d_rad", None)
+    try:
+        s = load_episode(path, theta_d_rad=math.nan, **kwargs)
+    except ReportError:
+        return []
+    if s.log_time_ns.size < 2:
+        return []
+    first, last = int(s.log_time_ns[0]), int(s.log_time_ns[-1])
+    previous = math.nan
+    starts: list[tuple[int, float]] = []  # (sample index, theta_d)
+    for log_ns, theta_d, _tip in s.setpoints:
+        if log_ns > last:
+            break
+        changed = theta_d != previous
+        previous = theta_d
+        if log_ns <= first or not changed:
+            continue
+        k = int(np.searchsorted(s.log_time_ns, log_ns))
+        if starts and starts[-1][0] == k:
+            starts[-1] = (k, theta_d)  # two changes before one reading: the newer one counts
+        else:
+            starts.append((k, theta_d))
+    moves: list[MoveReport] = []
+    if not starts:
+        return moves
+    ends = [k for k, _ in starts[1:]] + [int(s.tick.size)]
+    for (k, theta_d), end in zip(starts, ends, strict=True):
+        if end - k < 2 or abs(theta_d - s.hub_angle_rad[k]) <= s.resolution_rad:
+            continue  # too short, or no step (the controller's hold at start-up)
+        t = s.time_s[k:end] - s.time_s[k]
+        tip_target = s.link_length_m * theta_d
+        tip = step_metrics(t, s.tip_position_m[k:end], tip_target)
+        hub = step_metrics(t, s.hub_angle_rad[k:end], theta_d)
+        fitness = float(mise_fitness(t, s.tip_position_m[k:end], tip_target))
+        moves.append(
+            MoveReport(
+                bag=str(path),
+                label=s.label,
+                index=len(moves),
+                start_s=float(s.time_s[k]),
+                duration_s=float(t[-1]),
+                from_rad=float(s.hub_angle_rad[k]),
+                theta_d_rad=float(theta_d),
+                link_length_m=s.link_length_m,
+                tip=tip,
+                hub=hub,
+                fitness_m2s=fitness,
+            )
+        )
+    return moves
+
+
+def format_moves(moves: list[MoveReport]) -> str:
+    """Return one Table 4.1 row per move (tip position; hub settling last)."""
+
+    def cell(value: float, fmt: str = ".4g") -> str:
+        return "-" if not math.isfinite(value) else format(value, fmt)
+
+    head = (
+        f"{'move':>4} {'start s':>8} {'from rad':>9} {'to rad':>8} {'settle s':>9} "
+        f"{'rise s':>8} {'peak s':>8} {'overshoot %':>11} {'ss error m':>11} "
+        f"{'fitness m^2 s':>13} {'hub settle s':>12}"
+    )
+    lines = [head]
+    for m in moves:
+        lines.append(
+            f"{m.index:>4} {m.start_s:>8.3f} {m.from_rad:>9.4f} {m.theta_d_rad:>8.4f} "
+            f"{cell(m.tip.settling_time_s):>9} {cell(m.tip.rise_time_s):>8} "
+            f"{cell(m.tip.peak_time_s):>8} {cell(m.tip.overshoot_pct):>11} "
+            f"{cell(m.tip.steady_state_error, '.3g'):>11} {cell(m.fitness_m2s):>13} "
+            f"{cell(m.hub.settling_time_s):>12}"
+        )
+    return "\n".join(lines)
 
 
 _ROWS = (
@@ -465,8 +629,12 @@ def plot_reports(reports: list[BagReport], out_dir: Path) -> list[Path]:
 
 def write_report(
     bags: list[str | Path], out_dir: str | Path, **kwargs: Any
-) -> tuple[list[BagReport], dict[str, Any]]:
+) -> tuple[list[BagReport | MoveReport], dict[str, Any]]:
     """Report every bag: PNGs and ``report.json`` into ``out_dir``; return reports and JSON.
+
+    A bag with moves (a continuous run, :func:`report_moves`) gives one :class:`MoveReport` per
+    move (JSON ``moves``), any other bag one :class:`BagReport` of its episode (JSON ``bags``;
+    the figures overlay those).
 
     Raises
     ------
@@ -476,8 +644,23 @@ def write_report(
     if not bags:
         raise ReportError("no bag given")
     out = Path(out_dir)
-    reports = [report_bag(b, **kwargs) for b in bags]
-    figures = plot_reports(reports, out)
-    data = {"bags": [r.as_dict() for r in reports], "figures": [str(f) for f in figures]}
+    reports: list[BagReport | MoveReport] = []
+    episodes: list[BagReport] = []
+    moves: list[MoveReport] = []
+    for b in bags:
+        found = report_moves(b, **kwargs)
+        if found:
+            moves += found
+            reports += found
+        else:
+            episodes.append(report_bag(b, **kwargs))
+            reports.append(episodes[-1])
+    out.mkdir(parents=True, exist_ok=True)
+    figures = plot_reports(episodes, out) if episodes else []
+    data = {
+        "bags": [r.as_dict() for r in episodes],
+        "moves": [m.as_dict() for m in moves],
+        "figures": [str(f) for f in figures],
+    }
     (out / "report.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     return reports, data

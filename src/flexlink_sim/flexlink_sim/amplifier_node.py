@@ -44,6 +44,7 @@ from flexlink_sim.node_support import (
     ParamSpec,
     declare_parameters,
     diagnostic_status,
+    fifo_process,
     run_nodes,
     validate_parameters,
 )
@@ -91,6 +92,16 @@ AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
         "start_enabled",
         True,
         "enable the output at start-up (else wait for ~/enable)",
+        read_only=True,
+    ),
+    ParamSpec(
+        "thread_priority",
+        0,
+        "SCHED_FIFO priority of every thread of this process (0: normal scheduling), so "
+        "commands are answered on time on a busy machine; continuous mode sets 40; without "
+        "CAP_SYS_NICE or an rtprio limit a warning and no change",
+        low=0,
+        high=99,
         read_only=True,
     ),
     ParamSpec(
@@ -172,6 +183,9 @@ class AmplifierNode(Node):
             f"amplifier ready: {v['mode']} mode, watchdog {v['watchdog_timeout_s']} s, "
             f"{'enabled' if self.enabled else 'disabled'}"
         )
+        refused = fifo_process(int(v["thread_priority"]))
+        if refused is not None:
+            self.get_logger().warning(refused)
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, params: Sequence[Any]) -> Any:

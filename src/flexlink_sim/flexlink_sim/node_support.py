@@ -53,6 +53,7 @@ __all__ = [
     "declare_parameters",
     "diagnostic_status",
     "fifo_permitted",
+    "fifo_process",
     "fifo_scheduling",
     "percentiles_us",
     "ros_session",
@@ -253,6 +254,41 @@ def fifo_scheduling(priority: int) -> Iterator[str | None]:
             os.sched_setscheduler(0, policy, param)
 
 
+def fifo_process(priority: int) -> str | None:
+    """Schedule every thread of this process SCHED_FIFO at ``priority`` (0: leave them as they are).
+
+    For an event-driven node (controller, amplifier) whose answers must not wait behind the
+    machine's other work: its executor thread and the middleware's receive threads, which
+    exist once the node is created (threads started later inherit the policy from their
+    creator). The threads sleep while no message comes, so this costs no CPU. Needs the same
+    permission as :func:`set_thread_priority`.
+
+    Returns
+    -------
+    str or None
+        None when applied to every thread (or 0 was asked), else why not.
+    """
+    if priority <= 0:
+        return None
+    if not hasattr(os, "sched_setscheduler"):
+        return "this platform has no sched_setscheduler"
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError as exc:
+        return f"cannot list this process's threads ({exc.strerror})"
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except (PermissionError, OSError) as exc:
+            return (
+                f"cannot set SCHED_FIFO priority {priority} ({exc.strerror}): needs CAP_SYS_NICE "
+                "or an rtprio limit (ulimit -r); running with normal scheduling"
+            )
+    return None
+
+
 def fifo_permitted() -> bool:
     """Whether this process may run a thread SCHED_FIFO (tried on a short-lived thread)."""
     refused: list[str | None] = []
@@ -296,10 +332,14 @@ class NodeRuntime:
         spins it (``spin_once``) to process callbacks. Nobody else spins it meanwhile.
     stop : threading.Event
         Set on SIGINT/SIGTERM; blocking work must return promptly (within ~0.1 s) once it is set.
+    side_executor : Executor or None
+        The executor of the nodes' ``side_nodes`` (blocking services); a ``run_forever`` loop
+        spins it too, since nobody else does while that loop runs.
     """
 
     executor: Executor
     stop: threading.Event
+    side_executor: Executor | None = None
 
 
 def _make_executor(kind: str) -> Executor:
@@ -374,6 +414,10 @@ def run_nodes(
     ``EventsExecutor`` cannot defer): those run on a ``SingleThreadedExecutor`` spun in the same
     thread, and a node with ``bind_runtime(runtime)`` gets a :class:`NodeRuntime` so its blocking
     callbacks can spin the first executor themselves.
+
+    A node whose ``run_forever`` attribute is a callable (the continuous plant) runs its own
+    loop instead: run_nodes calls it once, it spins both executors (``runtime.executor``,
+    ``runtime.side_executor``) and returns when ``runtime.stop`` is set.
     """
     with ros_session(args) as stop:
         return _run(factories, stop, spin_period_s, on_spin, executor_kind)
@@ -401,12 +445,16 @@ def _run(
             for side in getattr(node, "side_nodes", ()):
                 side_nodes.append(side)
                 side_executor.add_node(side)
-        runtime = NodeRuntime(executor=executor, stop=stop)
+        runtime = NodeRuntime(executor=executor, stop=stop, side_executor=side_executor)
         for node in nodes:
             bind = getattr(node, "bind_runtime", None)
             if bind is not None:
                 bind(runtime)
         stop.raising = False  # from here the spin loop checks the flag
+        for node in nodes:
+            forever = getattr(node, "run_forever", None)
+            if callable(forever) and not stop.is_set():
+                forever()
         period = spin_period_s / 2 if side_nodes else spin_period_s
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=period)

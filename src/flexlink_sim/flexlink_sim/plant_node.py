@@ -20,6 +20,14 @@ Modes
     (the controller answers a repeated tick from its cache), so one lost best-effort message
     cannot stall the graph; after ``lockstep_stall_s`` the episode fails.
 
+``continuous`` (with ``realtime``)
+    From start-up the realtime loop runs until Ctrl-C/SIGTERM, ticks numbered from 0, the arm
+    at rest at 0 rad: the sensors stream with no service call and the arm follows whatever the
+    controller commands (docs/use-like-a-robot.md). ``reset_episode`` and ``run_episode`` are
+    refused with the reason (episodes need ``continuous: false``). The loop is the node's
+    ``run_forever`` (node_support.run_nodes calls it instead of its own spin loop); it also
+    serves the helper node's services between ticks.
+
 Services ``~/reset_episode`` and ``~/run_episode`` (flexlink_msgs/srv) live on a helper node
 served by a ``SingleThreadedExecutor`` (they block for the episode), while topics run on the
 ``EventsExecutor`` that the episode loop spins (node_support.run_nodes).
@@ -60,13 +68,14 @@ from flexlink_sim.node_support import (
     ParamSpec,
     declare_parameters,
     diagnostic_status,
+    fifo_process,
     fifo_scheduling,
     percentiles_us,
     run_nodes,
     validate_parameters,
 )
 
-__all__ = ["PLANT_PARAMS", "PlantNode", "main"]
+__all__ = ["CONTINUOUS_REFUSAL", "PLANT_PARAMS", "PlantNode", "main"]
 
 #: Parameter schema of the plant node (config/graph.yaml holds values for these keys only).
 PLANT_PARAMS: tuple[ParamSpec, ...] = (
@@ -93,6 +102,13 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
         "realtime",
         "realtime: wall-clock deadlines; lockstep: one tick per drive, sim time on /clock",
         choices=("realtime", "lockstep"),
+        read_only=True,
+    ),
+    ParamSpec(
+        "continuous",
+        False,
+        "realtime only: run the 1 kHz loop from start-up until shutdown (no episodes; the arm "
+        "follows the controller live)",
         read_only=True,
     ),
     ParamSpec(
@@ -189,6 +205,13 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
     GRAPH_ID_PARAM,
 )
 
+#: Why a continuous plant refuses reset_episode and run_episode.
+CONTINUOUS_REFUSAL = (
+    "the plant runs continuously (parameter continuous: true): it streams from start-up and the "
+    "arm follows the controller's theta_d; for episodes start it with continuous: false "
+    "(flexlink up --forever --episodes, ros2 launch ... continuous:=false)"
+)
+
 _CLOCK_QOS = QoSProfile(depth=1)  # reliable, keep last 1 (rclpy's /clock subscriber is best effort)
 
 
@@ -208,6 +231,12 @@ class PlantNode(Node):
         self.dt_ns = round(self.dt_s * 1e9)
         self.mode = str(v["mode"])
         self.graph_id = int(v["graph_id"])
+        self.continuous = bool(v["continuous"])
+        if self.continuous and self.mode != "realtime":
+            raise ValueError(
+                f"parameter continuous=true needs mode realtime, not {self.mode!r} (lockstep "
+                "runs episodes)"
+            )
         self._build_physics()
 
         self.pub_encoder = self.create_publisher(EncoderReading, "encoder", SENSOR_QOS)
@@ -317,6 +346,40 @@ class PlantNode(Node):
         """Get the executor and stop flag from run_nodes (the episode loop spins them)."""
         self.runtime = runtime
 
+    @property
+    def run_forever(self) -> Any:
+        """The continuous loop for run_nodes, or None when this plant runs episodes."""
+        return self._run_continuous if self.continuous else None
+
+    def _run_continuous(self) -> None:
+        """Run the realtime loop from the rest state at 0 rad until the stop flag is set."""
+        rt = self.runtime
+        if rt is None:
+            raise RuntimeError("the continuous loop needs the runtime of run_nodes")
+        self.x = self.plant.initial_state(0.0)
+        self.tick = 0
+        self._fifo_middleware()
+        self.get_logger().info("continuous: the 1 kHz loop runs from now until shutdown")
+        stats = self.run_episode(sys.maxsize, wait_for_drive=False)
+        self.get_logger().info(
+            f"continuous loop ended after {stats['ticks']} ticks ({stats['reason'] or 'ok'}): "
+            f"late {stats['late_ticks']}, overruns {stats['overrun_ticks']}, wake-up lateness "
+            f"p99 {stats['lateness_us']['p99']:.0f} us max {stats['lateness_us']['max']:.0f} us, "
+            f"loop latency p99 {stats['loop_latency_us']['p99']:.0f} us max "
+            f"{stats['loop_latency_us']['max']:.0f} us"
+        )
+
+    def _fifo_middleware(self) -> None:
+        """Continuous: all of the process's threads SCHED_FIFO (``thread_priority``), for good.
+
+        The tick loop's thread gets it per episode; for a run that never ends, the middleware's
+        receive threads get it too, so the drives reach the loop on time on a busy machine.
+        """
+        priority = int(self.values["thread_priority"])
+        refused = fifo_process(priority)
+        if refused is not None:
+            self.get_logger().warning(refused)
+
     def _on_set_parameters(self, params: Sequence[Any]) -> Any:
         return validate_parameters(PLANT_PARAMS, params)
 
@@ -379,6 +442,8 @@ class PlantNode(Node):
                 f"initial_hub_angle_rad={theta0!r} is outside the limit switches "
                 f"[{lim.low_rad}, {lim.high_rad}] rad"
             )
+        elif self.continuous:
+            response.message = CONTINUOUS_REFUSAL
         elif self.running:
             response.message = "an episode is running"
         else:
@@ -415,6 +480,9 @@ class PlantNode(Node):
         duration = float(request.duration_s)
         if not math.isfinite(duration) or duration < 0.0:
             response.message = f"duration_s={duration!r} is not a finite number >= 0"
+            return response
+        if self.continuous:
+            response.message = CONTINUOUS_REFUSAL
             return response
         if not self.ready:
             response.message = "call reset_episode first (each episode starts from a reset)"
@@ -553,19 +621,21 @@ class PlantNode(Node):
         while time.monotonic() < settled and not rt.stop.is_set():
             rt.executor.spin_once(timeout_sec=max(0.0, settled - time.monotonic()))
 
-    def run_episode(self, n_ticks: int) -> dict[str, Any]:
+    def run_episode(self, n_ticks: int, *, wait_for_drive: bool = True) -> dict[str, Any]:
         """Run ticks 0..n_ticks-1 from the reset state; return the episode statistics.
 
         The statistics (also the JSON message of ``run_episode``): ``success``, ``reason``,
         ``ticks``, ``late_ticks`` (drive not the answer to the previous tick), ``overrun_ticks``
         (woken later than ``late_threshold_s``), ``resends`` (lockstep), ``wall_time_s``,
         ``dt_s``, ``mode``, and ``lateness_us``, ``period_jitter_us``, ``loop_latency_us``
-        (``{p50, p99, max, n}`` in microseconds).
+        (``{p50, p99, max, n}`` in microseconds). ``wait_for_drive`` false (the continuous
+        loop) starts at once instead of waiting for a ``motor_drive`` publisher.
         """
         rt = self.runtime
         if rt is None:
             raise RuntimeError("run_episode needs the runtime of run_nodes")
-        self._wait_for_drive_publisher()
+        if wait_for_drive:
+            self._wait_for_drive_publisher()
         cap = n_ticks if n_ticks < 10_000_000 else 1_000_000
         self.pub_time = np.full(cap, np.nan)
         self.loop_latency = np.full(cap, np.nan)
@@ -678,10 +748,13 @@ class PlantNode(Node):
         drive_timeout = float(self.values["drive_timeout_s"])
         threshold = float(self.values["late_threshold_s"])
         spin = rt.executor.spin_once
+        side = rt.side_executor if self.continuous else None
         clock = time.perf_counter
         t0 = clock() + float(self.values["start_delay_s"])
         for j in range(n_ticks):
             deadline = t0 + j * dt
+            if side is not None and j % 10 == 0:
+                side.spin_once(timeout_sec=0.0)  # continuous: the helper node's services
             while True:
                 remaining = deadline - clock()
                 if remaining <= margin:

@@ -2,8 +2,10 @@
 
 From the measured encoder angle and strain-gauge deflection of each bag (L and theta_d from its
 setpoint topic / run metadata): rise time (10-90 %), settling time (2 %), peak time, overshoot,
-steady-state error of the tip position, and the MISE fitness. Writes hub_angle.png,
-tip_deflection.png, tip_trajectory.png (all bags overlaid) and report.json into --out.
+steady-state error of the tip position, and the MISE fitness; a continuous run (flexlink up
+--forever, ros2 launch) gives one row per move, found from its setpoint changes. Writes
+hub_angle.png, tip_deflection.png, tip_trajectory.png (all bags overlaid) and report.json into
+--out.
 
 Examples:
   flexlink report runs/<ga-run>/bag runs/<bfo-run>/bag --out report/
@@ -17,7 +19,7 @@ import argparse
 import json
 from pathlib import Path
 
-from flexlink_record.report import format_reports, write_report
+from flexlink_record.report import BagReport, MoveReport, format_moves, format_reports, write_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -48,6 +50,12 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2))
     else:
-        print(format_reports(reports))
+        episodes = [r for r in reports if isinstance(r, BagReport)]
+        moves = [r for r in reports if isinstance(r, MoveReport)]
+        if episodes:
+            print(format_reports(episodes))
+        if moves:
+            print("moves (Table 4.1 of the tip position, one row per setpoint change):")
+            print(format_moves(moves))
         print(f"\nfigures and report.json in {args.out}")
     return 0

@@ -4,8 +4,11 @@ One process per node (installed console scripts, like ``ros2 run``), or all node
 with --composed. The graph's parameters come from config/graph.yaml, a gains file and the flags
 below. Then, unless --forever: wait for the graph, reset the plant to --initial, run a step to
 --setpoint for --duration seconds, print the result (--report: step metrics) and shut everything
-down (SIGINT, SIGTERM after 2 s, SIGKILL after 4 s). With --forever the graph stays up for other
-clients (the tuner's graph backend, ros2 service call) until Ctrl-C.
+down (SIGINT, SIGTERM after 2 s, SIGKILL after 4 s). With --forever the graph stays up until
+Ctrl-C in continuous mode (realtime): it streams from start-up, holds the hub and follows the
+setpoint topic, the controller's theta_d parameter and its move_hub action live
+(docs/use-like-a-robot.md); with --forever --episodes (or --mode lockstep) it waits for episode
+clients instead (the tuner's graph backend, ros2 service call).
 
 Identification runs (docs/identification.md): --input step|chirp|prbs|multisine|bangbang adds
 that excitation (--amplitude volts of controller output, --f0/--f1 its band) to the
@@ -120,7 +123,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-episode",
         dest="forever",
         action="store_true",
-        help="keep the graph up for other clients, run no episode",
+        help="keep the graph up until Ctrl-C, run no episode: in continuous mode (realtime; "
+        "the arm follows the setpoint live), or waiting for episode clients with --episodes",
+    )
+    parser.add_argument(
+        "--episodes",
+        action="store_true",
+        help="with --forever: the plant runs episodes for clients (reset_episode, run_episode; "
+        "the tuner's graph backend) instead of the continuous mode",
     )
     parser.add_argument(
         "--startup-timeout",
@@ -205,12 +215,17 @@ def _scenario(args: argparse.Namespace) -> str:
     if args.composed:
         parts.append("composed")
     if args.forever:
-        parts = [args.mode, "forever"]
+        parts = [args.mode, "continuous" if _continuous(args) else "forever"]
     return "_".join(parts)
 
 
 #: Processes of the graph whose exit does not end an episode (it is one of its faults).
 _OPTIONAL = ("recorder", "foxglove_bridge")
+
+
+def _continuous(args: argparse.Namespace) -> bool:
+    """Whether the graph runs in continuous mode: --forever in realtime without --episodes."""
+    return bool(args.forever and args.mode == "realtime" and not args.episodes)
 
 
 def _check_flags(args: argparse.Namespace) -> None:
@@ -292,6 +307,7 @@ def main(args: argparse.Namespace) -> int:
         model=args.model,
         scenario=scenario,
         graph_id=new_graph_id(),
+        continuous=_continuous(args),
     )
     opts.validate()
     # Every parameter file is checked against the nodes' schemas, and the angles against the
@@ -376,6 +392,11 @@ def _up(args: argparse.Namespace, opts: GraphOptions, scenario: str, interrupt: 
             launcher.start()
             interrupt.check()
             if args.forever:
+                if opts.continuous:
+                    _log(
+                        "continuous mode: the arm holds its angle and follows /flexlink/setpoint, "
+                        "the controller's theta_d and /flexlink/controller/move_hub"
+                    )
                 _log("graph up; Ctrl-C to stop")
                 while not launcher.exited():
                     interrupt.check()

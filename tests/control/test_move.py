@@ -1,0 +1,75 @@
+"""The move tracker of the move_hub action: settling check, timeout, metrics = step_metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from flexlink_control.metrics import step_metrics
+from flexlink_control.move import SETTLE_HOLD_S, MoveTracker, resolve_goal
+
+COUNT = 2 * math.pi / 4096
+L = 0.22
+
+
+def _response(n: int, theta0: float, target: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A damped second-order step (wn 8 rad/s, zeta 0.5) plus a decaying tip vibration."""
+    t = np.arange(n) * 1e-3
+    wn, zeta = 8.0, 0.5
+    wd = wn * math.sqrt(1 - zeta**2)
+    s = 1 - np.exp(-zeta * wn * t) * (
+        np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t)
+    )
+    theta = theta0 + (target - theta0) * s
+    y = 0.004 * np.exp(-4.0 * t) * np.sin(2 * np.pi * 9.0 * t)
+    return t, theta, y
+
+
+def test_goal_defaults_and_bad_values() -> None:
+    g = resolve_goal(0.5, 0.0, 0.0, 0.1, resolution_rad=COUNT)
+    assert g.tolerance_rad == pytest.approx(0.02 * 0.4)
+    assert g.timeout_s == 10.0
+    tiny = resolve_goal(0.1001, 0.0, 3.0, 0.1, resolution_rad=COUNT)
+    assert tiny.tolerance_rad == COUNT  # never finer than the encoder resolves
+    with pytest.raises(ValueError, match="target_angle_rad=nan"):
+        resolve_goal(math.nan, 0.0, 0.0, 0.0, resolution_rad=COUNT)
+
+
+def test_settles_after_the_hold_and_reports_step_metrics() -> None:
+    t, theta, y = _response(4000, 0.1, 0.5)
+    goal = resolve_goal(0.5, 0.0, 10.0, 0.1, resolution_rad=COUNT)
+    tracker = MoveTracker(goal, L)
+    states = []
+    for a, b, c in zip(t, theta, y, strict=True):
+        states.append(tracker.add(float(a), float(b), float(c)))
+        if states[-1] != "moving":
+            break  # the action ends the move here
+    k = states.index("settled")
+    inside = (np.abs(theta - 0.5) <= goal.tolerance_rad) & (np.abs(y) <= goal.tolerance_rad * L)
+    # the first sample from which it stays inside for the hold (computed independently)
+    first = next(i for i in range(len(t)) if inside[i : i + round(SETTLE_HOLD_S / 1e-3) + 1].all())
+    assert t[k] - t[first] == pytest.approx(SETTLE_HOLD_S, abs=1.5e-3)
+    r = tracker.result(True, "settled")
+    n = k + 1
+    want_tip = step_metrics(t[:n], L * theta[:n] + y[:n], L * 0.5)
+    want_hub = step_metrics(t[:n], theta[:n], 0.5)
+    assert r.tip is not None and r.hub is not None
+    assert r.tip.as_dict() == pytest.approx(want_tip.as_dict(), nan_ok=True)
+    assert r.hub.as_dict() == pytest.approx(want_hub.as_dict(), nan_ok=True)
+    assert r.settled and r.final_hub_angle_rad == theta[k]
+    assert r.elapsed_s == pytest.approx(t[k])
+
+
+def test_times_out_and_a_zero_step_has_no_metrics() -> None:
+    goal = resolve_goal(0.5, 0.001, 0.5, 0.0, resolution_rad=COUNT)
+    tracker = MoveTracker(goal, L)
+    states = [tracker.add(j * 1e-3, 0.2, 0.0) for j in range(600)]
+    assert "settled" not in states and states[-1] == "timeout"
+    assert states.index("timeout") == 500
+    still = MoveTracker(resolve_goal(0.2, 0.0, 1.0, 0.2, resolution_rad=COUNT), L)
+    for j in range(200):
+        state = still.add(j * 1e-3, 0.2, 0.0)
+    assert state == "settled"
+    r = still.result(True, "settled")
+    assert r.tip is None and r.hub is None
