@@ -83,7 +83,10 @@ def test_forever_records_the_whole_run_and_reports_each_move(tmp_path: Path) -> 
         ):
             assert time.monotonic() < deadline, "the recorder did not subscribe to setpoint"
             _hold(executor, 0.2)
-        _hold(executor, 2.0)  # its subscriptions matched (docs/recording.md, "Known limits")
+        # Its subscriptions match later than they appear, seconds later under heavy load
+        # (docs/recording.md, "Known limits"); a setpoint sent before the match is lost to the
+        # bag (the latched topic keeps only the newest): seen with a 2 s wait at load 15.
+        _hold(executor, 10.0)
         for target in (0.3, -0.2):
             # re-enable first: a stall of the busy machine may have tripped the watchdog
             request = SetBool.Request(data=True)
