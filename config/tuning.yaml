@@ -14,6 +14,12 @@ fitness:
   undershoot_weight: 1.0         # eq. 4.2: K = 1 at or below the target
   penalty_m2s: 1.0               # ASSUMED: score of a stopped (unsafe) episode, + remaining-time share
   current_limit_hold_s: 0.5      # ASSUMED: amplifier saturated this long without a break = unsafe
+  # more unsafe rules (flexlink_tuning.scoring, docs/tuning.md): a score cannot reward an unstable loop
+  saturation_duty_max: 0.25      # ASSUMED: saturated on more than 25 % of the ticks = unsafe
+  late_saturation_duty_max: 0.01 # ASSUMED: saturated on more than 1 % of the final window = limit cycle
+  final_window_fraction: 0.25    # ASSUMED: final window = last 25 % of the episode (and the 25 % before)
+  oscillation_floor_m: 2.0e-4    # ASSUMED: oscillation below 0.2 mm RMS is not judged (~30 ADC steps)
+  oscillation_growth_max: 0.9    # ASSUMED: final-window oscillation >= 0.9 x the window before = unsafe
 
 ga:                              # thesis 4.2.1 / 4.3
   population: 50

@@ -23,7 +23,7 @@ GAINS = np.array(
         [17.9569, 3.9904, 1.2505],
         [22.6, 2.5, 9.9],
         [80.0, 0.1, 50.0],
-        [400.0, 0.0, 0.0],
+        [3.0, 0.5, 8.0],
         [5.0, 8.0, 90.0],
     ]
 )
@@ -48,7 +48,7 @@ def _chunking_rtol(episode: EpisodeSettings) -> float:
 
 
 def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
-    """Eq. 4.2 on an episode run by definition: the public per-tick calls, one tick at a time."""
+    """Eq. 4.2 and the unsafe rules on an episode run by definition: public per-tick calls."""
     ep = backend.episode
     params = load_preset(ep.preset)
     B = gains.shape[0]
@@ -65,6 +65,7 @@ def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
     x = plant.initial_state(0.0)
     d_prev = np.zeros(B)
     p, low, high, sat = [], [], [], []
+    volts, defl, angle, drive = [], [], [], []
     for _ in range(round(ep.duration_s / ep.dt_s)):
         s = plant.sense(x)
         tr = plant.truth(x)
@@ -73,6 +74,10 @@ def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
         low.append(tr.limit_low)
         high.append(tr.limit_high)
         sat.append(o.saturated)
+        volts.append(s.bridge_voltage_v)
+        defl.append(s.tip_deflection_m)
+        angle.append(s.encoder_angle_rad)
+        drive.append(o.drive)
         x = plant.step(x, d_prev)
         d_prev = o.drive
     rec = SimpleNamespace(
@@ -81,6 +86,10 @@ def _reference_fitness(backend: BatchBackend, gains: np.ndarray) -> np.ndarray:
         limit_low=np.stack(low),
         limit_high=np.stack(high),
         saturated=np.stack(sat),
+        bridge_voltage_v=np.stack(volts),
+        sg_tip_deflection_m=np.stack(defl),
+        encoder_angle_rad=np.stack(angle),
+        drive=np.stack(drive),
     )
     return backend.score(rec)
 

@@ -84,6 +84,24 @@ def test_graph_and_batch_give_the_same_fitness(graph: None) -> None:
     assert len(set(np.round(f_graph, 12))) == 3  # different gains, different scores
 
 
+def test_thesis_bfo_gains_on_link2_are_unsafe_on_the_graph_too(graph: None) -> None:
+    """Both backends score the thesis' BFO gains unsafe, with the same reasons."""
+    bfo = np.array([17.3955, 1.8010, 17.6588])
+    backend = GraphBackend(EPISODE, FITNESS, mode="lockstep", timeout_s=60.0)
+    try:
+        backend.evaluator.wait_for_graph()
+        episode = backend.evaluator.run_one(bfo)
+        score = backend.evaluator.score_details(episode)
+    finally:
+        backend.close()
+    reasons = score.reasons[0]
+    assert any(r.startswith("adc_clipping:") for r in reasons), reasons
+    assert score.fitness[0] > FITNESS.penalty_m2s
+    batch = BatchBackend(EPISODE, FITNESS)
+    assert batch.unsafe(bfo) == reasons
+    np.testing.assert_allclose(score.fitness, batch.score(batch.simulate(bfo[None, :])), rtol=1e-12)
+
+
 def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
     exe = find_executable("flexlink_tuning", "tuner")
     assert exe is not None, "ros2 run flexlink_tuning tuner: not installed"

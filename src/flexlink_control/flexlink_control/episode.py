@@ -63,9 +63,17 @@ RECORD_FIELDS = frozenset(
 """Names of the per-tick (T, B) fields of :class:`EpisodeRecord`."""
 
 SCORING_FIELDS = frozenset(
-    {"encoder_angle_rad", "sg_tip_deflection_m", "saturated", "limit_low", "limit_high"}
+    {
+        "encoder_angle_rad",
+        "sg_tip_deflection_m",
+        "bridge_voltage_v",
+        "drive",
+        "saturated",
+        "limit_low",
+        "limit_high",
+    }
 )
-"""What the eq. 4.2 fitness and the unsafe-episode rule read (measured tip, flags)."""
+"""What the eq. 4.2 fitness and the unsafe-episode rules read (measured signals, drive, flags)."""
 
 
 @dataclass(frozen=True)

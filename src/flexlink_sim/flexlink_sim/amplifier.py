@@ -20,11 +20,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter
 
 from flexlink_sim.params import AmplifierParams
 
-__all__ = ["Amplifier", "AmplifierError", "AmplifierOutput", "Watchdog"]
+__all__ = ["Amplifier", "AmplifierError", "AmplifierOutput", "Watchdog", "thermal_state"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -32,6 +33,33 @@ BoolArray = NDArray[np.bool_]
 
 class AmplifierError(ValueError):
     """Bad amplifier construction or input shape."""
+
+
+def thermal_state(current_a: ArrayLike, params: AmplifierParams, dt_s: float) -> FloatArray:
+    """I^2t state ``s_k`` [A^2] the amplifier holds at the start of each tick of a current record.
+
+    ``s_0 = 0``, ``s_{k+1} = e^{-dt/tau} s_k + (1 - e^{-dt/tau}) i_k^2`` (the recursion of
+    :class:`Amplifier`, from cold): the amplifier folds its limit back to the continuous rating
+    at tick k when ``s_k > max_continuous_current_a^2``. Lets a score replay the fold-back from
+    the published ``motor_drive.current_a`` alone (equal to the amplifier's own state to
+    rounding: scipy's ``lfilter`` sums in another order).
+
+    Parameters
+    ----------
+    current_a : array_like, shape (T, ...)
+        Current reference per tick [A], time on axis 0.
+    params : AmplifierParams
+        ``thermal_time_constant_s``.
+    dt_s : float
+        Tick period [s].
+
+    Returns
+    -------
+    ndarray, same shape as ``current_a``
+    """
+    i = np.asarray(current_a, dtype=np.float64)
+    decay = math.exp(-float(dt_s) / params.thermal_time_constant_s)
+    return np.asarray(lfilter([0.0, 1.0 - decay], [1.0, -decay], i * i, axis=0))
 
 
 @dataclass(frozen=True)

@@ -14,11 +14,12 @@ eq. 3.41 turns the strain back into a tip deflection ``y = 2 eps L_b^2 / (3 T)``
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from flexlink_sim.params import EncoderParams, StrainGaugeParams
 
 __all__ = [
+    "adc_clipped",
     "adc_quantize",
     "bridge_voltage",
     "deflection_from_strain",
@@ -79,6 +80,17 @@ def _adc(voltage: FloatArray, lsb: float, half: int) -> FloatArray:
     """Core of :func:`adc_quantize` on a float array and precomputed constants."""
     code = np.minimum(np.maximum(np.rint(voltage / lsb), -half), half - 1)
     return np.asarray(code * lsb)
+
+
+def adc_clipped(voltage_v: ArrayLike | float, gauge: StrainGaugeParams) -> NDArray[np.bool_]:
+    """Whether a sampled voltage sits at an end of the ADC's range (the ADC clipped it).
+
+    The codes ``-2**(bits-1)`` and ``2**(bits-1) - 1`` (-10 V and +10 V - 1 LSB): a bridge
+    voltage beyond the range reads as these, so the calibrated deflection is wrong.
+    """
+    code = np.rint(np.asarray(voltage_v, dtype=float) / gauge.adc_lsb_v)
+    half = 2 ** (gauge.adc_bits - 1)
+    return np.asarray((code <= -half) | (code >= half - 1))
 
 
 def strain_from_bridge(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:

@@ -30,7 +30,7 @@ from flexlink_sim.plant import Plant
 from numpy.typing import NDArray
 
 from flexlink_tuning.core import TuningError
-from flexlink_tuning.scoring import score_episode
+from flexlink_tuning.scoring import EpisodeScore, score_details
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 
 __all__ = ["BatchBackend"]
@@ -138,9 +138,19 @@ class BatchBackend:
 
     def score(self, record: Any) -> NDArray[np.float64]:
         """Penalised eq. 4.2 fitness ``(N,)`` [m^2 s] of an ``EpisodeRecord``."""
+        return self.score_details(record).fitness
+
+    def score_details(self, record: Any) -> EpisodeScore:
+        """Fitness and the unsafe reasons of an ``EpisodeRecord`` (:mod:`~flexlink_tuning.scoring`).
+
+        Reads what the graph backend reads from the messages: encoder angle, strain-gauge
+        voltage and deflection, the amplifier's current reference and saturation flag, and the
+        limit switches.
+        """
         ep = self.episode
+        params = self.params()
         t = np.asarray(record.time_s, dtype=np.float64).reshape(-1)
-        return score_episode(
+        return score_details(
             t,
             record.measured_tip_position_m,
             self.target_m,
@@ -150,7 +160,19 @@ class BatchBackend:
             limit_low=getattr(record, "limit_low", None),
             limit_high=getattr(record, "limit_high", None),
             saturated=getattr(record, "saturated", None),
+            bridge_voltage_v=getattr(record, "bridge_voltage_v", None),
+            tip_deflection_m=getattr(record, "sg_tip_deflection_m", None),
+            hub_angle_rad=getattr(record, "encoder_angle_rad", None),
+            current_a=getattr(record, "drive", None),
+            gauge=params.strain_gauge,
+            amplifier=params.amplifier,
+            length_m=params.link.length_m,
         )
+
+    def unsafe(self, gains: NDArray[np.float64]) -> list[str]:
+        """Why one gain set ``[kp, kd, kf]`` is unsafe on this backend's episode (``[]``: safe)."""
+        g = np.asarray(gains, dtype=np.float64).reshape(1, 3)
+        return self.score_details(self.simulate(g, fields=SCORING_FIELDS)).reasons[0]
 
     def __call__(
         self, gains: NDArray[np.float64], *, chunk_size: int | None = None

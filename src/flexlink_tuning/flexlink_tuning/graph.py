@@ -11,8 +11,10 @@ For each candidate, one after the other (one graph runs one episode at a time):
 3. ``<ns>/plant/run_episode``, while collecting ``encoder``, ``strain_gauge`` and ``motor_drive``
    by tick (and ``ground_truth``'s limit flags when a simulated plant publishes them);
 4. score ``p = L * encoder angle + strain-gauge deflection`` with
-   :func:`flexlink_tuning.scoring.score_episode`, the function the batch backend uses, with
-   ``L`` from the plant's ``setpoint`` message (``tip_position_m / hub_angle_rad``).
+   :func:`flexlink_tuning.scoring.score_details`, the function the batch backend uses, with
+   ``L`` from the plant's ``setpoint`` message (``tip_position_m / hub_angle_rad``), and the
+   unsafe rules on the received bridge voltage, deflection, encoder angle, drive current and
+   saturation flags (ADC range and I^2t constants from the episode's preset).
 
 A tick missing from what was received (a best-effort message lost) makes the episode be run
 again (up to ``retries`` times), so the score is always computed on every tick.
@@ -32,6 +34,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from flexlink_sim.node_support import LATCHED_QOS
+from flexlink_sim.params import load_preset
 from numpy.typing import NDArray
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
@@ -51,7 +54,7 @@ from flexlink_msgs.msg import (
 )
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 from flexlink_tuning.core import GAIN_NAMES, TuningError
-from flexlink_tuning.scoring import score_episode
+from flexlink_tuning.scoring import EpisodeScore, score_details
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 
 __all__ = ["GraphBackend", "GraphEpisode", "GraphError", "GraphEvaluator", "MultiGraphBackend"]
@@ -79,6 +82,9 @@ class GraphEpisode:
         ``tick * dt`` [s].
     encoder_angle_rad, tip_deflection_m : ndarray
         Encoder angle [rad], strain-gauge deflection [m].
+    bridge_voltage_v, current_a : ndarray
+        Sampled strain-gauge voltage [V]; amplifier current reference [A] (NaN where a
+        ``motor_drive`` message was not received).
     saturated, limit_low, limit_high : ndarray of bool
         Amplifier clipped the command; limit switches (False when not published).
     length_m, setpoint_rad : float
@@ -92,6 +98,8 @@ class GraphEpisode:
     time_s: NDArray[np.float64]
     encoder_angle_rad: NDArray[np.float64]
     tip_deflection_m: NDArray[np.float64]
+    bridge_voltage_v: NDArray[np.float64]
+    current_a: NDArray[np.float64]
     saturated: NDArray[np.bool_]
     limit_low: NDArray[np.bool_]
     limit_high: NDArray[np.bool_]
@@ -156,6 +164,8 @@ class GraphEvaluator:
         }
         self._enc: dict[int, float] = {}
         self._sg: dict[int, float] = {}
+        self._volts: dict[int, float] = {}
+        self._cur: dict[int, float] = {}
         self._sat: dict[int, bool] = {}
         self._lim: dict[int, tuple[bool, bool]] = {}
         self.setpoint: Setpoint | None = None
@@ -181,10 +191,12 @@ class GraphEvaluator:
     def _on_sg(self, msg: StrainGaugeReading) -> None:
         if self._collect:
             self._sg[int(msg.tick)] = float(msg.tip_deflection_m)
+            self._volts[int(msg.tick)] = float(msg.bridge_voltage_v)
 
     def _on_drive(self, msg: MotorDrive) -> None:
         if self._collect:
             self._sat[int(msg.tick)] = bool(msg.saturated)
+            self._cur[int(msg.tick)] = float(msg.current_a)
 
     def _on_truth(self, msg: PlantGroundTruth) -> None:
         if self._collect:
@@ -300,7 +312,7 @@ class GraphEvaluator:
                 self.executor.spin_once(timeout_sec=0.02)
             if self.setpoint is None or self.setpoint.hub_angle_rad != ep.setpoint_rad:
                 raise GraphError("no setpoint message from the plant after reset_episode")
-            for d in (self._enc, self._sg, self._sat, self._lim):
+            for d in (self._enc, self._sg, self._volts, self._cur, self._sat, self._lim):
                 d.clear()
             self._collect = True
             try:
@@ -345,6 +357,8 @@ class GraphEvaluator:
             time_s=np.arange(n, dtype=np.float64) * ep.dt_s,
             encoder_angle_rad=np.array([self._enc[j] for j in ticks]),
             tip_deflection_m=np.array([self._sg[j] for j in ticks]),
+            bridge_voltage_v=np.array([self._volts[j] for j in ticks]),
+            current_a=np.array([self._cur.get(j, math.nan) for j in ticks]),
             saturated=np.array([self._sat.get(j, False) for j in ticks]),
             limit_low=np.array([self._lim.get(j, (False, False))[0] for j in ticks]),
             limit_high=np.array([self._lim.get(j, (False, False))[1] for j in ticks]),
@@ -356,21 +370,37 @@ class GraphEvaluator:
 
     def score(self, e: GraphEpisode) -> float:
         """Penalised eq. 4.2 fitness of one graph episode [m^2 s]."""
+        return float(self.score_details(e).fitness[0])
+
+    def score_details(self, e: GraphEpisode) -> EpisodeScore:
+        """Fitness and unsafe reasons of one graph episode (``B = 1``)."""
         ep = self.episode
+        params = load_preset(ep.preset)
         col = (slice(None), None)
-        return float(
-            score_episode(
-                e.time_s,
-                e.measured_tip_position_m[col],
-                e.length_m * e.setpoint_rad,
-                duration_s=ep.duration_s,
-                dt_s=ep.dt_s,
-                settings=self.fitness,
-                limit_low=e.limit_low[col],
-                limit_high=e.limit_high[col],
-                saturated=e.saturated[col],
-            )[0]
+        # a lost motor_drive message leaves NaN: it counts as zero current for the I^2t replay
+        current = np.nan_to_num(e.current_a, nan=0.0)
+        return score_details(
+            e.time_s,
+            e.measured_tip_position_m[col],
+            e.length_m * e.setpoint_rad,
+            duration_s=ep.duration_s,
+            dt_s=ep.dt_s,
+            settings=self.fitness,
+            limit_low=e.limit_low[col],
+            limit_high=e.limit_high[col],
+            saturated=e.saturated[col],
+            bridge_voltage_v=e.bridge_voltage_v[col],
+            tip_deflection_m=e.tip_deflection_m[col],
+            hub_angle_rad=e.encoder_angle_rad[col],
+            current_a=current[col],
+            gauge=params.strain_gauge,
+            amplifier=params.amplifier,
+            length_m=e.length_m,
         )
+
+    def unsafe(self, gains: NDArray[np.float64]) -> list[str]:
+        """Run one graph episode with ``gains`` and return why it is unsafe (``[]``: safe)."""
+        return self.score_details(self.run_one(np.asarray(gains, dtype=np.float64))).reasons[0]
 
     def __call__(self, gains: NDArray[np.float64]) -> NDArray[np.float64]:
         """Fitness ``(N,)`` [m^2 s] of ``(N, 3)`` gains, one graph episode each."""
@@ -432,6 +462,13 @@ class GraphBackend:
             self._waited = True
         return self.evaluator(gains)
 
+    def unsafe(self, gains: NDArray[np.float64]) -> list[str]:
+        """Why one gain set is unsafe on the graph (one more episode; ``[]``: safe)."""
+        if not self._waited:
+            self.evaluator.wait_for_graph()
+            self._waited = True
+        return self.evaluator.unsafe(gains)
+
     def close(self) -> None:
         """Destroy the node and shut the context down."""
         self.executor.shutdown()
@@ -483,6 +520,10 @@ class MultiGraphBackend:
         if any(s != seen[0] for s in seen[1:]):
             raise GraphError(f"the graphs run different plants: {seen}")
         return seen[0]
+
+    def unsafe(self, gains: NDArray[np.float64]) -> list[str]:
+        """Why one gain set is unsafe, on the first graph (``[]``: safe)."""
+        return self.backends[0].unsafe(gains)
 
     def close(self) -> None:
         """Close every backend and the thread pool."""

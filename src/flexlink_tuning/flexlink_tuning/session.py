@@ -50,6 +50,7 @@ def tune(
     callback: Callable[[dict[str, Any]], None] | None = None,
     plots: bool = True,
     extra_settings: dict[str, Any] | None = None,
+    unsafe: Callable[[Any], list[str]] | None = None,
 ) -> dict[str, Any]:
     """Run a resumable tuning and write its files.
 
@@ -76,12 +77,17 @@ def tune(
         Write the PNG figures.
     extra_settings : dict, optional
         More JSON-able settings a checkpoint must match (a scenario set and its objective).
+    unsafe : callable, optional
+        ``gains -> list of reasons`` (a backend's ``unsafe``): run once on the best gains, its
+        answer is the summary's ``unsafe`` key (``[]``: the best gains are safe).
 
     Returns
     -------
     dict
         JSON-ready summary: ``best_gains {kp, kd, kf}, best_fitness, evaluations, generations,
-        wall_time_s, out`` (file paths) and ``method, backend, seed, stop_reason, resumed``.
+        wall_time_s, out`` (file paths), ``method, backend, seed, stop_reason, resumed`` and
+        ``unsafe`` (why the best gains are unsafe, ``[]`` when safe; ``None`` when no
+        ``unsafe`` callable was given).
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -130,6 +136,7 @@ def tune(
         "wall_time_s": result.wall_time_s,
         "stop_reason": result.stop_reason,
         "resumed": result.resumed,
+        "unsafe": None if unsafe is None else list(unsafe(result.best_gains)),
         "out": files,
     }
     summary_path = out_dir / "summary.json"

@@ -86,12 +86,33 @@ class FitnessSettings:
     current_limit_hold_s : float
         An amplifier saturated this long without a break makes the episode unsafe [s] (0.5,
         assumed).
+    saturation_duty_max : float
+        More saturated ticks than this fraction of the episode: unsafe (0.25, assumed).
+    late_saturation_duty_max : float
+        More saturated ticks than this fraction of the final window: unsafe, a limit cycle at
+        the current limit (0.01, assumed).
+    final_window_fraction : float
+        Length of the final window (and of the window before it) as a fraction of the episode
+        (0.25, assumed).
+    oscillation_floor_m : float
+        Oscillation (RMS about a fitted line) of the measured deflection, or of ``L theta``,
+        below which the final window is not judged [m] (2e-4, assumed: ~30 ADC steps).
+    oscillation_growth_max : float
+        Final-window oscillation at least this times the window before it (and above the
+        floor): unsafe, a growing or sustained oscillation (0.9, assumed).
+
+    See :mod:`flexlink_tuning.scoring` for the rules.
     """
 
     overshoot_weight: float = 10.0
     undershoot_weight: float = 1.0
     penalty_m2s: float = 1.0
     current_limit_hold_s: float = 0.5
+    saturation_duty_max: float = 0.25
+    late_saturation_duty_max: float = 0.01
+    final_window_fraction: float = 0.25
+    oscillation_floor_m: float = 2e-4
+    oscillation_growth_max: float = 0.9
 
     def __post_init__(self) -> None:
         """Validate ranges (errors name the value)."""
@@ -99,6 +120,14 @@ class FitnessSettings:
             v = getattr(self, f.name)
             if not (isinstance(v, int | float) and v > 0 and v < float("inf")):
                 raise TuningError(f"fitness.{f.name} must be a finite number > 0, got {v!r}")
+        for name in ("saturation_duty_max", "late_saturation_duty_max", "final_window_fraction"):
+            if getattr(self, name) > 1.0:
+                raise TuningError(f"fitness.{name} must be <= 1, got {getattr(self, name)!r}")
+        if self.final_window_fraction > 1.0 / 3.0:
+            raise TuningError(
+                "fitness.final_window_fraction must be <= 1/3 (two windows are compared), got "
+                f"{self.final_window_fraction!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -234,6 +234,7 @@ def main(args: argparse.Namespace) -> int:
                     callback=progress,
                     plots=not args.no_plots,
                     extra_settings=extra,
+                    unsafe=getattr(backend, "unsafe", None),
                 )
         else:
 
@@ -257,6 +258,7 @@ def main(args: argparse.Namespace) -> int:
                 callback=progress_line if lines else None,
                 plots=not args.no_plots,
                 extra_settings=extra,
+                unsafe=getattr(backend, "unsafe", None),
             )
         if scenario_backend is not None:
             _scenario_outputs(scenario_backend, summary, args.out, plots=not args.no_plots)
@@ -283,6 +285,8 @@ def main(args: argparse.Namespace) -> int:
                 f"({rob['worst_scenario']}), unsafe in {rob['unsafe_count']}: "
                 f"{summary['out']['scenarios_csv']}"
             )
+        reasons = summary.get("unsafe") or []
+        print("safe" if not reasons else "UNSAFE: " + "; ".join(reasons))
     return 0
 
 
