@@ -20,12 +20,12 @@ setup:
 lock:
 	@UPGRADE="$(UPGRADE)" bash scripts/lock.sh
 
-## The main job: a 2 s closed-loop step to theta_d = 0.5 rad with the thesis' GA gains, through the
+## The main job: a 2 s closed-loop step to theta_d = 0.5 rad on the rig preset quanser_stage2 with its GA gains (config/gains/quanser_stage2_ga.yaml), through the
 ## 1 kHz node graph (lockstep), recorded to a bag; prints the step metrics and where the bag and
 ## plots went.
 run: setup
 	@$(ENV) && flexlink up --mode lockstep --duration 2 --setpoint 0.5 \
-	  --gains config/gains/thesis_ga.yaml --runs-dir $(RUNS_DIR) --report
+	  --gains config/gains/quanser_stage2_ga.yaml --runs-dir $(RUNS_DIR) --report
 
 test: setup
 	@$(ENV) && python -m pytest $(PYTEST_ARGS)

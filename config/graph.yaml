@@ -7,7 +7,7 @@
 # their own overrides (mode, model, preset, use_sim_time).
 /flexlink/plant:
   ros__parameters:
-    preset: link1              # config/link1.yaml
+    preset: quanser_stage2     # config/quanser_stage2.yaml: the rig as built (thesis presets: link1, link2; flexlink up --preset)
     model: amm                 # amm | fem
     n_modes: 2                 # thesis: 2 assumed modes
     n_elements: 1              # thesis: 1 finite element
@@ -28,7 +28,7 @@
     diagnostics_period_s: 1.0
 /flexlink/amplifier:
   ros__parameters:
-    preset: link1
+    preset: quanser_stage2
     mode: current              # must match the plant's drive
     sample_rate_hz: 1000.0
     watchdog_timeout_s: 0.01   # issue 4: 10 ms
@@ -38,7 +38,7 @@
 /flexlink/controller:
   ros__parameters:
     law: tip_feedback          # tip_feedback (eq. 4.1) | state_feedback (Quanser 2DSFL); a gains file sets it
-    preset: link1              # the state feedback's link length L (alpha = y(L)/L); flexlink up --preset sets it
+    preset: quanser_stage2     # the state feedback's link length L (alpha = y(L)/L); flexlink up --preset sets it
     theta_d: 0.0
     derivative_cutoff_hz: 50.0 # ASSUMED: the thesis gives no cut-off for its derivative filters
     output_limit_v: 10.0       # Q8 DAC range +-10 V

@@ -3,7 +3,7 @@
 # Read by flexlink_tuning.settings.load_tuning_settings(); unknown keys are refused.
 
 episode:
-  preset: link2                  # physical preset (config/link2.yaml), thesis' simulated arm
+  preset: quanser_stage2         # physical preset: the rig as built (config/quanser_stage2.yaml); the thesis' simulated arm is link2 (--preset link2)
   model: amm                     # ModelConfig(model=...): assumed-mode model (thesis 3.2)
   setpoint_rad: 0.5              # thesis 4.3: theta_d = 0.5 rad (L theta_d = 0.11 m)
   duration_s: 2.0                # thesis 4.3: T = 2 s in eq. 4.2

@@ -76,7 +76,7 @@ def test_an_angle_beyond_the_limit_switches_is_refused_before_start_up(
     proc, _ = _up(tmp_path, flag, value, "--mode", "lockstep")
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert f"{flag} {float(value)!r} rad is outside the limit switches" in proc.stderr
-    assert "link1" in proc.stderr and "Traceback" not in proc.stderr
+    assert "quanser_stage2" in proc.stderr and "Traceback" not in proc.stderr
     assert "started" not in proc.stderr
     assert not (tmp_path / "runs").exists()
 

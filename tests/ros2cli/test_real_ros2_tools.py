@@ -139,7 +139,7 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     assert "flexlink_control controller" in out
     assert "float64 angle_rad" in out
     assert "/flexlink/encoder" in out and "/flexlink/motor_drive" in out
-    assert "counts_per_rev: 409600" in out  # link1: motor-shaft encoder, 4096 x N_r = 100
+    assert "counts_per_rev: 204800" in out  # quanser_stage2: motor-shaft encoder, 4096 x N_r = 50
     profile = tmp_path / "install" / "flexlink_bringup" / "share" / "flexlink_bringup" / "config"
     assert f"FASTRTPS_DEFAULT_PROFILES_FILE={profile / 'fastdds.xml'}" in out
     assert "success=True" in out and "ticks=3000" in out

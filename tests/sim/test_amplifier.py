@@ -115,3 +115,31 @@ def test_one_channel_float_path_folds_back(amp_params: AmplifierParams) -> None:
     out = [one.drive_one(20.0)[0] for _ in range(3000)]
     assert out[0] == amp_params.peak_current_a
     assert out[-1] == amp_params.max_continuous_current_a
+
+
+def test_thermal_state_replays_the_amplifiers_i2t_state() -> None:
+    """thermal_state(current record) equals the amplifier's own I^2t state (to rounding)."""
+    from flexlink_sim.amplifier import thermal_state  # noqa: PLC0415
+    from flexlink_sim.params import load_preset  # noqa: PLC0415
+
+    p = load_preset("link2").amplifier
+    amp = Amplifier(p, batch=2, dt_s=1e-3)
+    rng = np.random.default_rng(5)
+    cmds = rng.uniform(-12.0, 12.0, size=(1500, 2))
+    cmds[:700] = 12.0  # 5 A from cold folds back after 0.446 s
+    states, currents = [], []
+    for u in cmds:
+        states.append(amp.thermal_a2.copy())
+        currents.append(amp.apply(u).current_a)
+    replay = thermal_state(np.array(currents), p, 1e-3)
+    np.testing.assert_allclose(replay, np.array(states), rtol=1e-12, atol=1e-12)
+    assert (replay > p.max_continuous_current_a**2).any()  # the record does fold back
+
+
+def test_adc_clipped_flags_the_range_ends() -> None:
+    from flexlink_sim.params import load_preset  # noqa: PLC0415
+    from flexlink_sim.sensors import adc_clipped, adc_quantize  # noqa: PLC0415
+
+    g = load_preset("link2").strain_gauge
+    v = adc_quantize(np.array([-20.0, -10.0, -9.99, 0.0, 9.99, 10.0 - g.adc_lsb_v, 12.0]), g)
+    np.testing.assert_array_equal(adc_clipped(v, g), [True, True, False, False, False, True, True])

@@ -35,7 +35,7 @@ class EpisodeSettings:
     Attributes
     ----------
     preset : str
-        Physical preset name or path (``link2``).
+        Physical preset name or path (``quanser_stage2``, the rig; the thesis' arm: ``link2``).
     model : str
         Beam model for ``flexlink_sim.ModelConfig`` (``amm``).
     setpoint_rad : float
@@ -46,7 +46,7 @@ class EpisodeSettings:
         Control period [s] (1e-3).
     """
 
-    preset: str = "link2"
+    preset: str = "quanser_stage2"
     model: Literal["amm", "fem"] = "amm"
     setpoint_rad: float = 0.5
     duration_s: float = 2.0
