@@ -169,7 +169,7 @@ def test_a_limit_switch_hit_fails_the_episode(tmp_path: Path) -> None:
     gains.write_text("/flexlink/controller:\n  ros__parameters: {kp: 100.0, kd: 0.0, kf: 0.0}\n")
     proc = _up(
         "--mode", "lockstep", "--duration", "1.5", "--initial", "1.2", "--setpoint", "1.55",
-        "--gains", str(gains), "--no-record", "--discovery-wait", "0.5",
+        "--preset", "link1", "--gains", str(gains), "--no-record", "--discovery-wait", "0.5",
         "--max-saturation", "10", cwd=tmp_path,
     )  # fmt: skip
     out, err = proc.communicate(timeout=180)
