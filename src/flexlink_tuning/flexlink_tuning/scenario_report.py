@@ -5,8 +5,8 @@ scenario's episode is simulated once (the backend's engine) and reported as: the
 eq. 4.2 fitness ``F`` and whether the unsafe rule stopped it, the Table 4.1 step metrics of the
 measured tip position ``L theta + y`` (target ``L theta_d``; :func:`~flexlink_tuning.metrics.
 step_metrics`), the amplifier's saturated fraction, ``decaying`` (the tip error's RMS over the
-last quarter of the episode is below its RMS over the second quarter: an oscillation that grows
-or holds is not decaying) and the linear analyzer's verdict
+last quarter of the episode is below its RMS over the second quarter, or within a quarter of the
+2 % band: an oscillation that grows or holds is not decaying) and the linear analyzer's verdict
 (:mod:`flexlink_control.analysis`, the loop as the graph runs it): ``stability_margin = 1 -
 spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input;
 empty for a scenario with extra command delay, which the analyzer does not model.
@@ -62,12 +62,18 @@ COLUMNS = (
 
 
 def _decaying(tip: NDArray[np.float64], target: float) -> bool:
+    """Return whether the tip error dies out (an oscillation that grows or holds does not).
+
+    True when its RMS over the last quarter is below that over the second quarter, or within a
+    quarter of the 2 % band (settled: what is left is quantization).
+    """
     e = tip - target
     n = e.size
     q2 = e[n // 4 : n // 2]
     q4 = e[3 * n // 4 :]
     rms = lambda a: float(np.sqrt(np.mean(a * a)))  # noqa: E731
-    return bool(np.all(np.isfinite(e)) and rms(q4) < rms(q2))
+    settled = rms(q4) <= 0.005 * abs(target - float(tip[0]))
+    return bool(np.all(np.isfinite(e)) and (rms(q4) < rms(q2) or settled))
 
 
 def _analysis(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) -> dict[str, Any]:
