@@ -592,7 +592,7 @@ def main() -> int:
     ap.add_argument("--dlsim-episodes", type=int, default=500)
     ap.add_argument(
         "--chunk-sizes",
-        default="1000,5000",
+        default="250,1000,5000",
         help="comma-separated batch-backend chunk sizes for the 5000-episode budget",
     )
     ap.add_argument("--graph", action="store_true", help="also measure the lockstep node graph")

@@ -8,8 +8,10 @@ compare with the node graph (``engine="numpy"``: ``flexlink_control.episode.simu
 then scores the measured tip position ``L * encoder angle + strain-gauge deflection`` with
 :func:`~flexlink_tuning.scoring.score_episode`. No second implementation of physics or control.
 
-A population longer than ``chunk_size`` (default 1000) is simulated in chunks of that many
-rows; for the whole thesis GA budget handed over at once (5000 episodes) chunks of ~1000 are
+A population longer than ``chunk_size`` (default 250) is simulated in chunks of that many
+rows; for the whole thesis GA budget handed over at once (5000 episodes) chunks of 200-500 are
+fastest on the kernel (1.66 s of one core's CPU time for 5000 against 1.85 s in chunks of 1000:
+the scorer's (T, chunk) passes stay in cache); with the numpy engine chunks of ~1000 were
 fastest on this machine (docs/performance.md). The fitness does not depend on the chunking.
 """
 
@@ -81,7 +83,7 @@ class BatchBackend:
 
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
     fitness: FitnessSettings = field(default_factory=FitnessSettings)
-    chunk_size: int = 1000
+    chunk_size: int = 250
     engine: Literal["kernel", "numpy"] = "kernel"
 
     def __post_init__(self) -> None:
