@@ -163,3 +163,27 @@ def test_the_plant_constants_the_kernel_reads_are_read_only_views() -> None:
         c["phi_t"][0, 0] = 1.0  # type: ignore[index]
     np.testing.assert_array_equal(c["phi_t"], plant.discrete.Phi.T)
     np.testing.assert_array_equal(c["gamma"], plant.discrete.Gamma)
+
+
+def test_concurrent_calls_from_python_threads_give_the_same_fitness() -> None:
+    # numba's workqueue layer aborts on concurrent parallel calls; the kernel serializes them
+    import threading  # noqa: PLC0415
+
+    from flexlink_tuning.batch import BatchBackend  # noqa: PLC0415
+    from flexlink_tuning.settings import EpisodeSettings  # noqa: PLC0415
+
+    backend = BatchBackend(EpisodeSettings(duration_s=0.2))
+    g = np.random.default_rng(0).random((40, 3)) * [20.0, 5.0, 20.0]
+    ref = backend(g)
+    out: list[Any] = [None] * 4
+
+    def work(i: int) -> None:
+        out[i] = backend(g)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for o in out:
+        np.testing.assert_array_equal(o, ref)

@@ -23,6 +23,7 @@ association, no fast-math), so only the dot products' summation order differs.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -83,6 +84,10 @@ _FLOAT_FIELDS = (
 )
 _TRUTH = _FLOAT_FIELDS[5:]  # = Plant.TRUTH_OUTPUTS, in order
 
+
+#: numba's default (workqueue) threading layer refuses concurrent parallel calls from several
+#: Python threads; calls are serialized here (each one uses every kernel thread anyway).
+_CALL_LOCK = threading.Lock()
 
 #: Rows stepped together by one thread: their ticks are independent chains, so the CPU
 #: overlaps their latencies (one row alone is a chain of dependent divisions and sums).
@@ -521,7 +526,7 @@ def simulate_cases(
     block_case, block_start, block_len = (
         np.array(v, dtype=np.int64) for v in zip(*blocks, strict=True)
     )
-    with np.errstate(all="ignore"):
+    with _CALL_LOCK, np.errstate(all="ignore"):
         _kernel(
             T,
             block_case,
