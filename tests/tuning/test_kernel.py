@@ -187,3 +187,36 @@ def test_concurrent_calls_from_python_threads_give_the_same_fitness() -> None:
         t.join()
     for o in out:
         np.testing.assert_array_equal(o, ref)
+
+
+@pytest.mark.parametrize(
+    ("preset", "coulomb_nm"), [("link2", 0.05), ("quanser_stage2", 0.0), ("quanser_stage2", 0.02)]
+)
+def test_coulomb_friction_and_the_rig_preset_match_the_numpy_reference(
+    preset: str, coulomb_nm: float
+) -> None:
+    from flexlink_sim.params import with_overrides  # noqa: PLC0415
+
+    params = with_overrides(load_preset(preset), {"hub.coulomb_friction_nm": coulomb_nm})
+    B = len(SETPOINT)
+
+    def objs() -> tuple[Plant, TipFeedbackController, Amplifier]:
+        return (
+            Plant(params, ModelConfig(), batch=B),
+            TipFeedbackController(WILD, batch=B),
+            Amplifier(params.amplifier, batch=B),
+        )
+
+    ref_objs, ker_objs = objs(), objs()
+    with np.errstate(all="ignore"):
+        ref = simulate_episode(*ref_objs, SETPOINT, 0.8)
+    got = simulate_episode_kernel(*ker_objs, SETPOINT, 0.8)
+    _assert_same(got, ref)
+    for a, b in zip(_state(ker_objs), _state(ref_objs), strict=True):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=0)
+    np.testing.assert_allclose(
+        ker_objs[0].friction_torque_nm, ref_objs[0].friction_torque_nm, rtol=RTOL, atol=0
+    )
+    if coulomb_nm > 0.0:  # the friction acted, sticking (|tau| < F_c) and slipping (= F_c)
+        tau = np.abs(ref_objs[0].friction_torque_nm)
+        assert tau.max() > 0.0

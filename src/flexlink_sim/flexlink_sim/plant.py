@@ -287,7 +287,9 @@ class Plant:
             ``V_max / R_a``); ``sense_cols`` (n, 2) hub angle and bridge voltage;
             ``resolution_rad``, ``floor`` (encoder rule), ``adc_lsb_v``, ``adc_half``
             (``2**(bits-1)``), ``volts_per_strain``, ``deflection_per_strain`` (eq. 3.41),
-            ``noise_std_v``; ``truth_cols`` (n, 5) the :attr:`TRUTH_OUTPUTS`.
+            ``noise_std_v``; ``truth_cols`` (n, 5) the :attr:`TRUTH_OUTPUTS`; Coulomb friction
+            (:func:`coulomb_stick_slip`): ``coulomb_nm`` F_c, ``gamma_tau`` (n,) the ZOH column
+            of a hub torque, ``g_tau`` its end hub rate, ``gamma_tau_theta`` its hub angle.
         """
         n = self.n_states
         res, floor, lsb, half, vps, k_defl = self._sense_consts
@@ -319,6 +321,10 @@ class Plant:
             "deflection_per_strain": float(k_defl),
             "noise_std_v": float(self._noise_std),
             "truth_cols": ro(self._truth_cols),
+            "coulomb_nm": float(self._coulomb),
+            "gamma_tau": ro(self._Gamma_tau),
+            "g_tau": self._g_tau,
+            "gamma_tau_theta": self._gamma_tau_theta,
         }
 
     def noise_generator(self) -> np.random.Generator | None:

@@ -66,8 +66,11 @@ FloatArray = NDArray[np.float64]
     _GV,
     _VMAX,
     _NOISE,
-) = range(24)
-_NC = 24
+    _FC,
+    _GTAU,
+    _GTAUTH,
+) = range(27)
+_NC = 27
 
 # recorded fields (bit of the `rec` mask, row of the (F, R, T) float output)
 _FLOAT_FIELDS = (
@@ -105,6 +108,7 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
     cst: FloatArray,
     w_all: FloatArray,
     gamma: FloatArray,
+    gamma_tau: FloatArray,
     pos_proj: FloatArray,
     vel_proj: FloatArray,
     rate_row: FloatArray,
@@ -124,6 +128,7 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
     state: FloatArray,
     bad_count: NDArray[np.int64],
     limited: NDArray[np.bool_],
+    friction: FloatArray,
     err_tick: NDArray[np.int64],
 ) -> None:
     """Run ``n_ticks`` ticks for every row (see the module docstring for the rules).
@@ -165,6 +170,8 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
         amp_cur, gi, peak, cont = cst[c, _ACUR] != 0.0, cst[c, _GI], cst[c, _PEAK], cst[c, _CONT]
         cont2, decay, gv, vmax = cst[c, _CONT2], cst[c, _DECAY], cst[c, _GV], cst[c, _VMAX]
         one_m_decay = 1.0 - decay
+        fc, g_tau, gt_theta = cst[c, _FC], cst[c, _GTAU], cst[c, _GTAUTH]
+        tau_last = np.zeros(LANES)
         sp = np.zeros(LANES)
         neg_kp = np.zeros(LANES)
         kd = np.zeros(LANES)
@@ -311,6 +318,19 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
                 for i in range(n):
                     x[i, ln] = d_in * gamma[c, i] + xn[i, ln]
                 theta = d_in * gth + xn[nmax + 1, ln]
+                if fc > 0.0:  # Coulomb stick/slip (plant.coulomb_stick_slip): np.clip order
+                    w0 = 0.0
+                    for i in range(n):
+                        w0 += x[i, ln] * rate_row[c, i]
+                    tau = -w0 / g_tau
+                    if tau < -fc:  # noqa: PLR1730
+                        tau = -fc
+                    if tau > fc:  # noqa: PLR1730
+                        tau = fc
+                    for i in range(n):
+                        x[i, ln] += tau * gamma_tau[c, i]
+                    theta += tau * gt_theta
+                    tau_last[ln] = tau
                 if theta > high or theta < low:
                     if theta > high:
                         limit, outward = high, 1.0
@@ -334,6 +354,7 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
             state[r, 4] = thermal[ln]
             bad_count[r] = n_bad[ln]
             limited[r] = lim_flag[ln]
+            friction[r] = tau_last[ln]
 
 
 @dataclass
@@ -457,7 +478,7 @@ def simulate_cases(
     cst = np.zeros((C, _NC))
     # per case x @ W = [Phi x (padded to nmax) | back-EMF current | theta of Phi x]
     w_all = np.zeros((C, nmax, nmax + 2))
-    vecs = {k: np.zeros((C, nmax)) for k in ("gamma", "pos", "vel", "rate")}
+    vecs = {k: np.zeros((C, nmax)) for k in ("gamma", "gtau", "pos", "vel", "rate")}
     sense_cols = np.zeros((C, nmax, 2))
     truth_cols = np.zeros((C, nmax, 5))
     n_st = np.zeros(C, dtype=np.int64)
@@ -478,6 +499,7 @@ def simulate_cases(
         w_all[i, :n, nmax + 1] = pc["theta_col"]
         for key, name in (
             ("gamma", "gamma"),
+            ("gtau", "gamma_tau"),
             ("pos", "pos_proj"),
             ("vel", "vel_proj"),
             ("rate", "rate_row"),
@@ -517,6 +539,7 @@ def simulate_cases(
     out_theta = np.zeros((R, T) if want_theta else (1, 1))
     bad = np.zeros(R, dtype=np.int64)
     limited = np.zeros(R, dtype=np.bool_)
+    friction = np.zeros(R)
     err = np.full(R, -1, dtype=np.int64)
     blocks = [
         (i, a, min(LANES, int(starts[i + 1]) - a))
@@ -537,6 +560,7 @@ def simulate_cases(
             cst,
             w_all,
             vecs["gamma"],
+            vecs["gtau"],
             vecs["pos"],
             vecs["vel"],
             vecs["rate"],
@@ -556,6 +580,7 @@ def simulate_cases(
             state,
             bad,
             limited,
+            friction,
             err,
         )
     if (err >= 0).any():
@@ -572,6 +597,8 @@ def simulate_cases(
         cs.amplifier.thermal_a2[:] = state[a:b, 4]
         cs.amplifier.bad_command_count[:] += bad[a:b]
         cs.plant.compliance_limited[:] = limited[a:b] & bool(cs.plant.step_constants()["current"])
+        if cs.plant.step_constants()["coulomb_nm"] > 0.0:
+            cs.plant.friction_torque_nm[:] = friction[a:b]
         records.append(
             _record(cs.plant, preps[i][1], T, want, out_f, out_counts, out_sat, out_theta, a, b)
         )
@@ -598,6 +625,7 @@ def _case_constants(
     v[_CONT2], v[_DECAY] = ac["continuous_a2"], ac["decay"]
     v[_GV], v[_VMAX] = ac["voltage_gain_v_v"], ac["max_voltage_v"]
     v[_NOISE] = float(noise)
+    v[_FC], v[_GTAU], v[_GTAUTH] = pc["coulomb_nm"], pc["g_tau"], pc["gamma_tau_theta"]
     return v
 
 
