@@ -211,3 +211,14 @@ def test_flexlink_analyze_scenarios_gives_the_same_table_for_a_gains_file(tmp_pa
         assert got["fitness_m2s"] == want["fitness_m2s"]
         assert got["stability_margin"] == pytest.approx(want["stability_margin"], rel=1e-9)
     assert all(Path(f).stat().st_size > 0 for f in doc["files"])
+
+
+@pytest.mark.parametrize("preset", ["link1", "link2", "quanser_stage1", "quanser_stage2"])
+def test_every_shipped_set_loads_on_every_preset(preset: str) -> None:
+    for name in ("nominal", "payload", "rig_uncertainty"):
+        sset = load_scenarios(name).with_preset(preset)
+        light = [s for s in sset.scenarios if s.payload_fraction == 0.0]
+        for sc in sset.scenarios:
+            assert sc.params().name == load_preset(preset).name
+        for sc in light:
+            assert sc.params().payload.tip_mass_kg == 0.0

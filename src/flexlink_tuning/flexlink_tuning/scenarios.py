@@ -14,7 +14,8 @@ Each scenario is a preset plus overrides; its keys (all optional but ``name``):
 
 - ``preset`` (name or path), ``model`` (``amm``/``fem``), ``setpoint_rad`` [rad];
 - ``payload_fraction``: tip mass and tip inertia times this (0 = no payload, 1 = the preset's);
-  the compound inertia it was derived from follows (``rho_A L^3 / 3 + m_p L^2``);
+  the compound inertia they derive from follows in the preset's reading
+  (``rho_A L^3 / 3 + m_p L^2 + J_p`` or, for the rig presets, ``m_p L^2 + J_p``);
 - ``stiffness_scale``: the link's Young's modulus times this (``link.youngs_modulus_pa``);
 - ``damping_scale``: every value of the preset's ``damping`` section times this;
 - ``command_delay_ticks``: extra whole ticks of command delay (0-1000);
@@ -155,10 +156,14 @@ def _scenario_params(sc: Scenario) -> PlantParams:
             pay = base.payload
             m = pay.tip_mass_kg * sc.payload_fraction
             ov["payload.tip_mass_kg"] = m
-            ov["payload.tip_inertia_kg_m2"] = pay.tip_inertia_kg_m2 * sc.payload_fraction
-            if pay.compound_inertia_kg_m2 > 0.0:
+            jp = pay.tip_inertia_kg_m2 * sc.payload_fraction
+            ov["payload.tip_inertia_kg_m2"] = jp
+            if pay.compound_inertia_kg_m2 > 0.0:  # the source value follows, in its reading
                 L = base.link.length_m
-                ov["payload.compound_inertia_kg_m2"] = base.link.rho_A * L**3 / 3.0 + m * L**2
+                link = base.link.rho_A * L**3 / 3.0
+                if getattr(pay, "compound_inertia_reading", "") == "end_effector":
+                    link = 0.0
+                ov["payload.compound_inertia_kg_m2"] = link + m * L**2 + jp
         if sc.stiffness_scale != 1.0:
             ov["link.youngs_modulus_pa"] = base.link.youngs_modulus_pa * sc.stiffness_scale
         if sc.damping_scale != 1.0:
