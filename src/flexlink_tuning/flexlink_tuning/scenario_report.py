@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flexlink_control.analysis import analyze_loop, closed_loop
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
@@ -83,6 +82,8 @@ def _analysis(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) 
     loop broken at the plant input. The analyzer models the graph's one-tick command delay only,
     so a scenario with extra delay ticks gets no linear verdict (None) rather than a wrong one.
     """
+    from flexlink_control.analysis import analyze_loop, closed_loop  # noqa: PLC0415 (control)
+
     sc = backend.scenarios.scenarios[index]
     none = {"spectral_radius": None, "stability_margin": None}
     none |= {"gain_margin_db": None, "phase_margin_deg": None}
