@@ -131,10 +131,12 @@ def test_a_robust_run_finds_gains_safe_and_decaying_in_every_scenario(tmp_path: 
     assert [r["scenario"] for r in rows] == backend.scenarios.names
     for r in rows:
         assert not r["unsafe"] and r["decaying"], r
-    # and the linear analyzer (flexlink_control.analysis) calls the loop stable where it models
-    # it (no extra command delay: the first two scenarios)
-    assert [r["stability_margin"] is None for r in rows] == [False, False, True]
+    # and the linear analyzer (flexlink_control.analysis, with each scenario's extra delay)
+    # calls the loop stable in the two scenarios without extra delay; this 48-episode run's
+    # gains are not linearly stable with 2 extra ticks (the nonlinear episode stays bounded), so
+    # only its margin's presence is checked there (the full robust run is: docs/tuning.md)
     assert all(r["stability_margin"] > 0 for r in rows[:2]), rows
+    assert rows[2]["stability_margin"] is not None
     csv_path, json_path = write_scenario_table(tmp_path, rows)
     assert csv_path.read_text().splitlines()[0].split(",") == list(COLUMNS)
     assert len(json.loads(json_path.read_text())) == 3

@@ -8,8 +8,8 @@ step_metrics`), the amplifier's saturated fraction, ``decaying`` (the tip error'
 last quarter of the episode is below its RMS over the second quarter, or within a quarter of the
 2 % band: an oscillation that grows or holds is not decaying) and the linear analyzer's verdict
 (:mod:`flexlink_control.analysis`, the loop as the graph runs it): ``stability_margin = 1 -
-spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input;
-empty for a scenario with extra command delay, which the analyzer does not model.
+spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input,
+with the scenario's extra command delay.
 
 The figure has one band per scenario: the measured tip step responses (normalised to the
 target) and the Bode magnitude of each scenario's plant from drive to measured tip position
@@ -79,21 +79,16 @@ def _analysis(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) 
     """Return the linear analyzer's verdict (``flexlink_control.analysis``) for one scenario.
 
     Spectral radius, ``stability_margin = 1 - spectral radius``, gain and phase margins of the
-    loop broken at the plant input. The analyzer models the graph's one-tick command delay only,
-    so a scenario with extra delay ticks gets no linear verdict (None) rather than a wrong one.
+    loop broken at the plant input, with the scenario's extra command delay.
     """
     from flexlink_control.analysis import analyze_loop, closed_loop  # noqa: PLC0415 (control)
 
     sc = backend.scenarios.scenarios[index]
-    none = {"spectral_radius": None, "stability_margin": None}
-    none |= {"gain_margin_db": None, "phase_margin_deg": None}
-    if sc.command_delay_ticks:
-        return none
     dt = backend.episode.dt_s
     plant = _plant(sc, dt)
     ctrl = TipFeedbackController(TipFeedbackGains(*map(float, gains)), dt_s=dt)
     amp = Amplifier(plant.params.amplifier, mode="current", dt_s=dt)
-    res = analyze_loop(closed_loop(plant, ctrl, amp))
+    res = analyze_loop(closed_loop(plant, ctrl, amp, command_delay_ticks=sc.command_delay_ticks))
     return {
         "spectral_radius": res.spectral_radius,
         "stability_margin": 1.0 - res.spectral_radius,
