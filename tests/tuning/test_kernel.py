@@ -163,3 +163,60 @@ def test_the_plant_constants_the_kernel_reads_are_read_only_views() -> None:
         c["phi_t"][0, 0] = 1.0  # type: ignore[index]
     np.testing.assert_array_equal(c["phi_t"], plant.discrete.Phi.T)
     np.testing.assert_array_equal(c["gamma"], plant.discrete.Gamma)
+
+
+def test_concurrent_calls_from_python_threads_give_the_same_fitness() -> None:
+    # numba's workqueue layer aborts on concurrent parallel calls; the kernel serializes them
+    import threading  # noqa: PLC0415
+
+    from flexlink_tuning.batch import BatchBackend  # noqa: PLC0415
+    from flexlink_tuning.settings import EpisodeSettings  # noqa: PLC0415
+
+    backend = BatchBackend(EpisodeSettings(duration_s=0.2))
+    g = np.random.default_rng(0).random((40, 3)) * [20.0, 5.0, 20.0]
+    ref = backend(g)
+    out: list[Any] = [None] * 4
+
+    def work(i: int) -> None:
+        out[i] = backend(g)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for o in out:
+        np.testing.assert_array_equal(o, ref)
+
+
+@pytest.mark.parametrize(
+    ("preset", "coulomb_nm"), [("link2", 0.05), ("quanser_stage2", 0.0), ("quanser_stage2", 0.02)]
+)
+def test_coulomb_friction_and_the_rig_preset_match_the_numpy_reference(
+    preset: str, coulomb_nm: float
+) -> None:
+    from flexlink_sim.params import with_overrides  # noqa: PLC0415
+
+    params = with_overrides(load_preset(preset), {"hub.coulomb_friction_nm": coulomb_nm})
+    B = len(SETPOINT)
+
+    def objs() -> tuple[Plant, TipFeedbackController, Amplifier]:
+        return (
+            Plant(params, ModelConfig(), batch=B),
+            TipFeedbackController(WILD, batch=B),
+            Amplifier(params.amplifier, batch=B),
+        )
+
+    ref_objs, ker_objs = objs(), objs()
+    with np.errstate(all="ignore"):
+        ref = simulate_episode(*ref_objs, SETPOINT, 0.8)
+    got = simulate_episode_kernel(*ker_objs, SETPOINT, 0.8)
+    _assert_same(got, ref)
+    for a, b in zip(_state(ker_objs), _state(ref_objs), strict=True):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=0)
+    np.testing.assert_allclose(
+        ker_objs[0].friction_torque_nm, ref_objs[0].friction_torque_nm, rtol=RTOL, atol=0
+    )
+    if coulomb_nm > 0.0:  # the friction acted, sticking (|tau| < F_c) and slipping (= F_c)
+        tau = np.abs(ref_objs[0].friction_torque_nm)
+        assert tau.max() > 0.0

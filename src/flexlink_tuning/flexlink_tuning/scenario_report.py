@@ -5,11 +5,11 @@ scenario's episode is simulated once (the backend's engine) and reported as: the
 eq. 4.2 fitness ``F`` and whether the unsafe rule stopped it, the Table 4.1 step metrics of the
 measured tip position ``L theta + y`` (target ``L theta_d``; :func:`~flexlink_tuning.metrics.
 step_metrics`), the amplifier's saturated fraction, ``decaying`` (the tip error's RMS over the
-last quarter of the episode is below its RMS over the second quarter: an oscillation that grows
-or holds is not decaying) and the linear analyzer's verdict
+last quarter of the episode is below its RMS over the second quarter, or within a quarter of the
+2 % band: an oscillation that grows or holds is not decaying) and the linear analyzer's verdict
 (:mod:`flexlink_control.analysis`, the loop as the graph runs it): ``stability_margin = 1 -
-spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input;
-empty for a scenario with extra command delay, which the analyzer does not model.
+spectral radius`` of the closed loop (> 0: stable), gain and phase margins at the plant input,
+with the scenario's extra command delay.
 
 The figure has one band per scenario: the measured tip step responses (normalised to the
 target) and the Bode magnitude of each scenario's plant from drive to measured tip position
@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flexlink_control.analysis import analyze_loop, closed_loop
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
@@ -62,31 +61,34 @@ COLUMNS = (
 
 
 def _decaying(tip: NDArray[np.float64], target: float) -> bool:
+    """Return whether the tip error dies out (an oscillation that grows or holds does not).
+
+    True when its RMS over the last quarter is below that over the second quarter, or within a
+    quarter of the 2 % band (settled: what is left is quantization).
+    """
     e = tip - target
     n = e.size
     q2 = e[n // 4 : n // 2]
     q4 = e[3 * n // 4 :]
     rms = lambda a: float(np.sqrt(np.mean(a * a)))  # noqa: E731
-    return bool(np.all(np.isfinite(e)) and rms(q4) < rms(q2))
+    settled = rms(q4) <= 0.005 * abs(target - float(tip[0]))
+    return bool(np.all(np.isfinite(e)) and (rms(q4) < rms(q2) or settled))
 
 
 def _analysis(backend: ScenarioBackend, index: int, gains: NDArray[np.float64]) -> dict[str, Any]:
     """Return the linear analyzer's verdict (``flexlink_control.analysis``) for one scenario.
 
     Spectral radius, ``stability_margin = 1 - spectral radius``, gain and phase margins of the
-    loop broken at the plant input. The analyzer models the graph's one-tick command delay only,
-    so a scenario with extra delay ticks gets no linear verdict (None) rather than a wrong one.
+    loop broken at the plant input, with the scenario's extra command delay.
     """
+    from flexlink_control.analysis import analyze_loop, closed_loop  # noqa: PLC0415 (control)
+
     sc = backend.scenarios.scenarios[index]
-    none = {"spectral_radius": None, "stability_margin": None}
-    none |= {"gain_margin_db": None, "phase_margin_deg": None}
-    if sc.command_delay_ticks:
-        return none
     dt = backend.episode.dt_s
     plant = _plant(sc, dt)
     ctrl = TipFeedbackController(TipFeedbackGains(*map(float, gains)), dt_s=dt)
     amp = Amplifier(plant.params.amplifier, mode="current", dt_s=dt)
-    res = analyze_loop(closed_loop(plant, ctrl, amp))
+    res = analyze_loop(closed_loop(plant, ctrl, amp, command_delay_ticks=sc.command_delay_ticks))
     return {
         "spectral_radius": res.spectral_radius,
         "stability_margin": 1.0 - res.spectral_radius,
