@@ -40,7 +40,8 @@ def link1_graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
 
 def _settings(tmp_path: Path) -> Path:
     raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
-    assert raw["episode"]["preset"] == "link2"  # what the run had
+    # the settings name another preset than the running plant's, as in the run (link2 then)
+    assert raw["episode"]["preset"] != "link1"
     raw["episode"].update(duration_s=0.3)
     raw["ga"].update(population=4, max_generations=2)
     path = tmp_path / "tuning.yaml"

@@ -24,6 +24,7 @@ from flexlink_tuning.scenarios import (
 from flexlink_tuning.settings import EpisodeSettings
 
 THESIS_GA = [17.9569, 3.9904, 1.2505]
+ROBUST_LINK2 = [15.717, 0.980, 0.946]  # docs/tuning.md: robust-tuned over rig_uncertainty@link2
 SHORT = EpisodeSettings(duration_s=0.6)
 
 
@@ -91,7 +92,7 @@ def _small_set() -> ScenarioSet:
 
 
 def test_one_kernel_call_equals_the_numpy_engine_scenario_by_scenario() -> None:
-    gains = np.array([THESIS_GA, [17.3955, 1.8010, 17.6588], [2000.0, 0.0, -300.0]])
+    gains = np.array([ROBUST_LINK2, [17.3955, 1.8010, 17.6588], [2000.0, 0.0, -300.0]])
     k = ScenarioBackend(_small_set(), SHORT)
     n = ScenarioBackend(_small_set(), SHORT, engine="numpy")
     fk, bk = k.evaluate_matrix(gains)
@@ -99,8 +100,9 @@ def test_one_kernel_call_equals_the_numpy_engine_scenario_by_scenario() -> None:
     assert fk.shape == (3, 3)
     np.testing.assert_allclose(fk, fn, rtol=1e-12, atol=0)
     np.testing.assert_array_equal(bk, bn)
-    # kp = 2000, kf < 0 drives the 1 rad hub onto its stop within 0.6 s; the thesis GA is safe
-    assert bk[2, 2] and not bk[:, 0].any()
+    # kp = 2000, kf < 0 drives the 1 rad hub onto its stop within 0.6 s; the robust-tuned link-2
+    # gains are safe on the first two arms (on the third, 2 extra ticks make them limit-cycle)
+    assert bk[2, 2] and not bk[:2, 0].any()
     # each scenario really is another arm
     assert len({round(float(v), 12) for v in fk[:, 0]}) == 3
 
@@ -124,27 +126,37 @@ def test_the_objective_scales_each_scenario_to_the_first_ones_step() -> None:
 
 
 def test_a_robust_run_finds_gains_safe_and_decaying_in_every_scenario(tmp_path: Path) -> None:
-    backend = ScenarioBackend(_small_set(), EpisodeSettings(duration_s=1.5))
+    # the small set without its extra command delay: with 1 or 2 extra ticks on link2, this
+    # 48-episode GA finds no gains that the honest score (issue 16) calls safe -- they limit-cycle
+    # at the current limit (i2t fold-back, late saturation), which the old rule let pass
+    sset = ScenarioSet(
+        "small_no_delay",
+        (
+            Scenario("nominal"),
+            Scenario("light_soft_fem", model="fem", payload_fraction=0.0, stiffness_scale=0.7),
+            Scenario("noise_far", noise_seed=4, setpoint_rad=1.0),
+        ),
+    )
+    backend = ScenarioBackend(sset, EpisodeSettings(duration_s=1.5))
     ga = GeneticAlgorithm(GAConfig(population=12, max_generations=4), seed=2)
     result = run(ga, backend)
     rows = scenario_table(backend, result.best_gains)
     assert [r["scenario"] for r in rows] == backend.scenarios.names
     for r in rows:
         assert not r["unsafe"] and r["decaying"], r
-    # and the linear analyzer (flexlink_control.analysis, with each scenario's extra delay)
-    # calls the loop stable in the two scenarios without extra delay; this 48-episode run's
-    # gains are not linearly stable with 2 extra ticks (the nonlinear episode stays bounded), so
-    # only its margin's presence is checked there (the full robust run is: docs/tuning.md)
-    assert all(r["stability_margin"] > 0 for r in rows[:2]), rows
-    assert rows[2]["stability_margin"] is not None
+    # and the linear analyzer (flexlink_control.analysis) calls the loop stable in every scenario
+    assert all(r["stability_margin"] > 0 for r in rows), rows
     csv_path, json_path = write_scenario_table(tmp_path, rows)
     assert csv_path.read_text().splitlines()[0].split(",") == list(COLUMNS)
     assert len(json.loads(json_path.read_text())) == 3
-    # the check can fail: bang-bang gains hit a stop or keep oscillating in every scenario
-    # (the nominal one is a limit cycle that today's unsafe rule alone lets pass)
+    # the check can fail: bang-bang gains hit a stop or limit-cycle in every scenario, and the
+    # honest score calls the nominal limit cycle unsafe (the old hold rule let it pass)
     bad_rows = scenario_table(backend, [2000.0, 0.0, -300.0])
-    assert all(r["unsafe"] or not r["decaying"] for r in bad_rows)
-    assert not bad_rows[0]["unsafe"] and not bad_rows[0]["decaying"]
+    assert all(r["unsafe"] for r in bad_rows)
+    assert not bad_rows[0]["decaying"]
+    # with 2 extra ticks of delay the same run's gains are unsafe: the set decides the verdict
+    delayed = ScenarioBackend(_small_set(), EpisodeSettings(duration_s=1.5))
+    assert scenario_table(delayed, result.best_gains)[2]["unsafe"]
 
 
 def test_flexlink_tune_scenarios_writes_the_per_scenario_results(tmp_path: Path) -> None:

@@ -32,7 +32,7 @@ from flexlink_sim.plant import Plant
 from numpy.typing import NDArray
 
 from flexlink_tuning.core import TuningError
-from flexlink_tuning.scoring import EpisodeScore, score_details
+from flexlink_tuning.scoring import EpisodeScore, score_record
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings
 
 __all__ = ["BatchBackend"]
@@ -150,25 +150,13 @@ class BatchBackend:
         limit switches.
         """
         ep = self.episode
-        params = self.params()
-        t = np.asarray(record.time_s, dtype=np.float64).reshape(-1)
-        return score_details(
-            t,
-            record.measured_tip_position_m,
+        return score_record(
+            record,
             self.target_m,
             duration_s=ep.duration_s,
             dt_s=ep.dt_s,
             settings=self.fitness,
-            limit_low=getattr(record, "limit_low", None),
-            limit_high=getattr(record, "limit_high", None),
-            saturated=getattr(record, "saturated", None),
-            bridge_voltage_v=getattr(record, "bridge_voltage_v", None),
-            tip_deflection_m=getattr(record, "sg_tip_deflection_m", None),
-            hub_angle_rad=getattr(record, "encoder_angle_rad", None),
-            current_a=getattr(record, "drive", None),
-            gauge=params.strain_gauge,
-            amplifier=params.amplifier,
-            length_m=params.link.length_m,
+            params=self.params(),
         )
 
     def unsafe(self, gains: NDArray[np.float64]) -> list[str]:

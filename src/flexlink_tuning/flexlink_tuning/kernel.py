@@ -457,12 +457,6 @@ def simulate_cases(
             )
         if abs(cs.plant.dt_s - dt) > 1e-12:
             raise ControlError(f"cases need one tick period, got {dt} and {cs.plant.dt_s} s")
-        if cs.plant.params.hub.coulomb_friction_nm > 0.0:
-            raise ControlError(
-                f"preset {cs.plant.params.name!r} has Coulomb hub friction "
-                f"({cs.plant.params.hub.coulomb_friction_nm} N m): the kernel does not model "
-                "its stick/slip rule (Plant.step) yet; use engine='numpy'"
-            )
         preps.append(
             prepare_episode(
                 cs.plant,

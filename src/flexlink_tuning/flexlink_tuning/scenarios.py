@@ -26,13 +26,14 @@ Each scenario is a preset plus overrides; its keys (all optional but ``name``):
 :class:`ScenarioBackend` scores a population on every scenario: ``N x S`` episodes as one call
 of the compiled kernel (:mod:`flexlink_tuning.kernel`) or, with ``engine="numpy"``, one
 ``simulate_episode`` per scenario. Every episode is scored by the one scorer
-(:func:`~flexlink_tuning.scoring.score_episode`); the objective aggregates a candidate's ``S``
-values: ``worst`` (max), ``mean``, or ``cvar`` (mean of the worst ``ceil(alpha S)``). Before
-aggregating, each scenario's F is scaled to a step of the first scenario's size,
-``F_s (L_1 theta_1 / (L_s theta_s))^2`` (eq. 4.2 grows with the square of the step, so a 1 rad
-scenario would otherwise outweigh a 0.25 rad one 16 times; scenarios of one setpoint and link are
-unchanged). A candidate unsafe in any scenario (stopped by the unsafe rule) is unsafe: its
-objective is its worst scenario's (scaled) penalised fitness, whatever the aggregate.
+(:func:`~flexlink_tuning.scoring.score_record`, with every unsafe rule); the objective
+aggregates a candidate's ``S`` values: ``worst`` (max), ``mean``, or ``cvar`` (mean of the
+worst ``ceil(alpha S)``). Before aggregating, each scenario's F is scaled to a step of the
+first scenario's size, ``F_s (L_1 theta_1 / (L_s theta_s))^2`` (eq. 4.2 grows with the square
+of the step, so a 1 rad scenario would otherwise outweigh a 0.25 rad one 16 times; scenarios of
+one setpoint and link are unchanged). A candidate unsafe in any scenario (stopped by the unsafe
+rule) is unsafe: its objective is its worst scenario's (scaled) penalised fitness, whatever
+the aggregate.
 """
 
 from __future__ import annotations
@@ -55,8 +56,7 @@ from flexlink_sim.plant import Plant
 from numpy.typing import NDArray
 
 from flexlink_tuning.core import TuningError
-from flexlink_tuning.fitness import first_unsafe_tick
-from flexlink_tuning.scoring import score_episode, unsafe_ticks
+from flexlink_tuning.scoring import score_record
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings, tuning_settings_path
 
 __all__ = [
@@ -413,25 +413,17 @@ class ScenarioBackend:
         ep = self.episode
         fs, bad = [], []
         for sc, rec in zip(self.scenarios.scenarios, records, strict=True):
-            target = sc.params().link.length_m * sc.setpoint_rad
-            tip = rec.measured_tip_position_m
-            flags = {"limit_low": rec.limit_low, "limit_high": rec.limit_high}
-            fs.append(
-                score_episode(
-                    rec.time_s,
-                    tip,
-                    target,
-                    duration_s=ep.duration_s,
-                    dt_s=ep.dt_s,
-                    settings=self.fitness,
-                    saturated=rec.saturated,
-                    **flags,
-                )
+            params = sc.params()
+            score = score_record(
+                rec,
+                params.link.length_m * sc.setpoint_rad,
+                duration_s=ep.duration_s,
+                dt_s=ep.dt_s,
+                settings=self.fitness,
+                params=params,
             )
-            u = unsafe_ticks(
-                tip, dt_s=ep.dt_s, settings=self.fitness, saturated=rec.saturated, **flags
-            )
-            bad.append(first_unsafe_tick(u) < u.shape[0])
+            fs.append(score.fitness)
+            bad.append(~score.safe)
         return np.array(fs), np.array(bad)
 
     def evaluate_matrix(self, gains: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:

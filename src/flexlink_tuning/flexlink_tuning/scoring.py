@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 from flexlink_sim.amplifier import thermal_state
-from flexlink_sim.params import AmplifierParams, StrainGaugeParams
+from flexlink_sim.params import AmplifierParams, PlantParams, StrainGaugeParams
 from flexlink_sim.sensors import adc_clipped
 from numpy.typing import ArrayLike, NDArray
 
@@ -54,6 +54,7 @@ __all__ = [
     "measured_tip_position",
     "score_details",
     "score_episode",
+    "score_record",
     "unsafe_reasons",
     "unsafe_ticks",
 ]
@@ -325,6 +326,56 @@ def score_episode(
 ) -> NDArray[np.float64]:
     """Penalised eq. 4.2 fitness ``(B,)`` [m^2 s]: :func:`score_details` ``.fitness``."""
     return score_details(time_s, tip_position_m, target_m, **kwargs).fitness
+
+
+def score_record(
+    record: Any,
+    target_m: float,
+    *,
+    duration_s: float,
+    dt_s: float,
+    settings: FitnessSettings,
+    params: PlantParams,
+) -> EpisodeScore:
+    """:func:`score_details` of an offline ``EpisodeRecord`` (``flexlink_control.episode``).
+
+    Reads what the graph backend reads from the messages: encoder angle, strain-gauge voltage
+    and deflection, the amplifier's current reference and saturation flag, and the limit
+    switches (the record's ``SCORING_FIELDS``); a field the record lacks skips its rule.
+    The batch backend, the scenario backend and ``flexlink analyze`` all score through it.
+
+    Parameters
+    ----------
+    record : EpisodeRecord
+        Arrays ``(T, B)`` of the simulated episodes.
+    target_m : float
+        ``L * theta_d`` [m].
+    duration_s, dt_s : float
+        Episode length and tick period [s].
+    settings : FitnessSettings
+        Weights, penalty and the unsafe rules' thresholds.
+    params : PlantParams
+        The preset the episodes ran on (strain gauge/ADC, amplifier, link length).
+    """
+    t = np.asarray(record.time_s, dtype=np.float64).reshape(-1)
+    return score_details(
+        t,
+        record.measured_tip_position_m,
+        target_m,
+        duration_s=duration_s,
+        dt_s=dt_s,
+        settings=settings,
+        limit_low=getattr(record, "limit_low", None),
+        limit_high=getattr(record, "limit_high", None),
+        saturated=getattr(record, "saturated", None),
+        bridge_voltage_v=getattr(record, "bridge_voltage_v", None),
+        tip_deflection_m=getattr(record, "sg_tip_deflection_m", None),
+        hub_angle_rad=getattr(record, "encoder_angle_rad", None),
+        current_a=getattr(record, "drive", None),
+        gauge=params.strain_gauge,
+        amplifier=params.amplifier,
+        length_m=params.link.length_m,
+    )
 
 
 def unsafe_reasons(

@@ -22,15 +22,15 @@ from typing import Any
 
 import numpy as np
 from flexlink_control.analysis import NONLINEAR_PARTS, analyze_loop, closed_loop, step_response
-from flexlink_control.episode import EpisodeRecord, simulate_episode
+from flexlink_control.episode import simulate_episode
 from flexlink_control.law import LAWS, make_controller
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
 from flexlink_tuning.metrics import step_metrics
-from flexlink_tuning.scoring import held_for, score_episode
-from flexlink_tuning.settings import FitnessSettings, load_tuning_settings
+from flexlink_tuning.scoring import score_record
+from flexlink_tuning.settings import load_tuning_settings
 
 from flexlink_bringup.graph import config_path, params_for
 
@@ -93,35 +93,6 @@ def controller_parameters(files: list[Path]) -> dict[str, Any]:
     values: dict[str, Any] = {s.name: s.default for s in CONTROLLER_PARAMS}
     values.update(params_for(files, "controller"))
     return values
-
-
-def unsafe_reasons(
-    record: EpisodeRecord, settings: FitnessSettings, dt_s: float, index: int = 0
-) -> list[str]:
-    """Why the simulated episode is unsafe under the tuner's rule (empty: safe).
-
-    The rule of :mod:`flexlink_tuning.scoring` (non-finite measured tip, a limit switch, the
-    amplifier saturated for ``current_limit_hold_s`` without a break), one reason per criterion
-    with the time it first held.
-    """
-    t = record.time_s
-    reasons = []
-    tip = record.measured_tip_position_m[:, index]
-    bad = ~np.isfinite(tip)
-    if bad.any():
-        reasons.append(f"measured tip position not finite from t = {t[np.argmax(bad)]:.3f} s")
-    for name, flag in (("low", record.limit_low), ("high", record.limit_high)):
-        f = flag[:, index]
-        if f.any():
-            reasons.append(f"{name} limit switch hit at t = {t[np.argmax(f)]:.3f} s")
-    hold = round(settings.current_limit_hold_s / dt_s)
-    held = held_for(record.saturated[:, index : index + 1], hold)[:, 0]
-    if held.any():
-        reasons.append(
-            f"amplifier saturated for {settings.current_limit_hold_s:g} s without a break "
-            f"(at t = {t[np.argmax(held)]:.3f} s)"
-        )
-    return reasons
 
 
 def _jsonable(value: Any) -> Any:
@@ -189,19 +160,10 @@ def analyze_gains(
             plant, ctrl, amp, sp, dur, zero_delay=zero_delay, command_delay_ticks=delay_ticks
         )
     target = params.link.length_m * sp
-    fitness = float(
-        score_episode(
-            rec.time_s,
-            rec.measured_tip_position_m,
-            target,
-            duration_s=dur,
-            dt_s=dt,
-            settings=tuning.fitness,
-            limit_low=rec.limit_low,
-            limit_high=rec.limit_high,
-            saturated=rec.saturated,
-        )[0]
+    score = score_record(
+        rec, target, duration_s=dur, dt_s=dt, settings=tuning.fitness, params=params
     )
+    fitness = float(score.fitness[0])
     metrics: dict[str, Any] = {}
     for key, signal, tgt in (
         ("tip", rec.measured_tip_position_m[:, 0], target),
@@ -230,7 +192,7 @@ def analyze_gains(
         "episode": {"setpoint_rad": sp, "duration_s": dur, "target_m": target},
         "fitness": fitness,
         "metrics": metrics,
-        "unsafe": unsafe_reasons(rec, tuning.fitness, dt),
+        "unsafe": score.reasons[0],
         "saturated_fraction": float(np.mean(rec.saturated[:, 0])),
         "max_abs_tip_deflection_m": float(np.nanmax(np.abs(rec.tip_deflection_m[:, 0]))),
     }
