@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from flexlink_hardware.motion import MoveSettings
 from flexlink_sim.params import load_preset
 from plant_harness import PlantProcess, Probe, stamp_ns
 
@@ -24,6 +25,15 @@ COUNTS_PER_REV = load_preset("link1").encoder.counts_per_rev
 COUNT_RAD = 2 * math.pi / COUNTS_PER_REV
 
 
+def reset_tolerance(proc: PlantProcess) -> float:
+    """How near ``theta0`` a reset leaves the hub [rad]: the sim plant sets its state (two
+    counts of quantization); a driver servoes the hub there (its move's target tolerance: a
+    12-bit DAC at kp 10 V/rad resolves ~5e-4 rad, coarser than the motor-shaft encoder)."""
+    if proc.executable == "plant":
+        return 2 * COUNT_RAD
+    return max(2 * COUNT_RAD, MoveSettings().target_tolerance_rad)
+
+
 def _angles(rec) -> tuple[np.ndarray, np.ndarray]:
     enc = {m.tick: m.angle_rad for m in rec.encoder}
     ticks = np.array(sorted(enc), dtype=np.int64)
@@ -31,7 +41,7 @@ def _angles(rec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_one_reading_per_tick_with_sim_time_stamps(plant: tuple[PlantProcess, Probe]) -> None:
-    _, probe = plant
+    proc, probe = plant
     reset, run, rec = probe.episode(lambda j: 0.0, duration_s=0.3)
     assert reset.success and run.success, (reset.message, run.message)
     assert run.ticks == 300
@@ -52,7 +62,7 @@ def test_one_reading_per_tick_with_sim_time_stamps(plant: tuple[PlantProcess, Pr
     assert list(some.name) == ["hub"] and len(some.position) == 1 and len(some.velocity) == 1
     assert set(js) <= set(stamps.tolist())
     # at rest, zero drive: the hub stays put and the link undeflected
-    assert max(abs(m.angle_rad) for m in enc.values()) <= 2 * COUNT_RAD
+    assert max(abs(m.angle_rad) for m in enc.values()) <= reset_tolerance(proc)
     assert max(abs(m.tip_deflection_m) for m in sg.values()) < 1e-3
 
 
@@ -75,24 +85,24 @@ def test_positive_current_turns_the_hub_positive(
 def test_reset_sets_the_initial_angle_and_latches_the_setpoint(
     plant: tuple[PlantProcess, Probe],
 ) -> None:
-    _, probe = plant
+    proc, probe = plant
     reset, run, rec = probe.episode(lambda j: 0.0, theta0=0.3, setpoint=0.5, duration_s=0.1)
     assert reset.success and run.success, (reset.message, run.message)
     _, angles = _angles(rec)
-    assert abs(angles[0] - 0.3) <= 2 * COUNT_RAD
+    assert abs(angles[0] - 0.3) <= reset_tolerance(proc)
     sp = probe.node.rec.setpoints[-1]
     assert math.isclose(sp.hub_angle_rad, 0.5)
     assert math.isclose(sp.tip_position_m, 0.22 * 0.5, rel_tol=1e-9)
 
 
 def test_nan_drive_counts_as_zero_and_the_arm_stays(plant: tuple[PlantProcess, Probe]) -> None:
-    _, probe = plant
+    proc, probe = plant
     reset, run, rec = probe.episode(lambda j: math.nan, duration_s=0.2)
     assert reset.success and run.success, (reset.message, run.message)
     stats = json.loads(run.message)
     assert stats["rejected_drives"] >= 190
     _, angles = _angles(rec)
-    assert np.max(np.abs(angles)) <= 2 * COUNT_RAD
+    assert np.max(np.abs(angles)) <= reset_tolerance(proc)
 
 
 def test_bad_requests_are_refused_naming_the_value(plant: tuple[PlantProcess, Probe]) -> None:

@@ -133,11 +133,18 @@ def _episode(package: str, executable: str, params: dict, tmp: Path) -> dict[str
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, np.ndarray]]:
     tmp = tmp_path_factory.mktemp("loop")
     return {
-        "sim": _episode("flexlink_sim", "plant", {"mode": "lockstep"}, tmp),
+        # the thesis' link 1 on both (graph.yaml's plant default is the rig, quanser_stage2)
+        "sim": _episode("flexlink_sim", "plant", {"mode": "lockstep", "preset": "link1"}, tmp),
         "driver": _episode(
             "flexlink_hardware",
             "driver",
-            {"mode": "lockstep", "board": "sim", "homing": "none", "noise_seed": 0},
+            {
+                "mode": "lockstep",
+                "preset": "link1",
+                "board": "sim",
+                "homing": "none",
+                "noise_seed": 0,
+            },
             tmp,
         ),
     }

@@ -31,7 +31,13 @@ class MoveSettings:
     rate_filter_s: float = 0.01
     max_command_v: float = 5.0
     settle_window_s: float = 0.3
-    still_counts: int = 1
+    #: how far the hub may move over the settle window and still be still, and how near the
+    #: target it must end [rad]: 1.5e-3 rad is one count of a 4096-count encoder at the hub,
+    #: the criterion this driver had when the presets put the encoder there; the motor-shaft
+    #: encoder resolves 50-100x finer, so the criterion is an angle, not a count (a servo of
+    #: kp 10 V/rad does not hold the hub within one 3e-5 rad count)
+    still_rad: float = 1.5e-3
+    target_tolerance_rad: float = 3.0e-3
     still_deflection_m: float = 5e-4
     timeout_s: float = 30.0
 
@@ -39,8 +45,10 @@ class MoveSettings:
 class HubMove:
     """Move the hub to ``target_rad`` along a ramp, then wait until the arm is still.
 
-    Still means: over the last ``settle_window_s`` the encoder moved at most ``still_counts`` and
-    the tip deflection stayed within ``still_deflection_m`` of zero and of itself.
+    Still means: over the last ``settle_window_s`` the encoder moved at most ``still_rad`` (or
+    one count, when a count is coarser), the hub is within ``target_tolerance_rad`` (or two
+    counts) of the target and the tip deflection stayed within ``still_deflection_m`` of zero
+    and of itself.
 
     Parameters
     ----------
@@ -51,7 +59,7 @@ class HubMove:
     dt_s : float
         Control period [s].
     rad_per_count : float
-        Encoder resolution [rad]; the hub must end within two counts of the target.
+        Encoder resolution [rad].
     """
 
     def __init__(
@@ -115,10 +123,12 @@ class HubMove:
                 counts_span = max(self._counts) - min(self._counts)
                 dmax = max(abs(d) for d in self._deflection)
                 dspan = max(self._deflection) - min(self._deflection)
-                on_target = abs(reading.angle_rad - self.target_rad) <= 2.0 * self.rad_per_count
+                tol = max(s.target_tolerance_rad, 2.0 * self.rad_per_count)
+                on_target = abs(reading.angle_rad - self.target_rad) <= tol
+                still = counts_span * self.rad_per_count <= max(s.still_rad, self.rad_per_count)
                 self.done = (
                     on_target
-                    and counts_span <= s.still_counts
+                    and still
                     and dmax <= s.still_deflection_m
                     and dspan <= s.still_deflection_m
                 )
