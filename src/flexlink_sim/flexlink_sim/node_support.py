@@ -446,11 +446,13 @@ def _run(
                 side_nodes.append(side)
                 side_executor.add_node(side)
         runtime = NodeRuntime(executor=executor, stop=stop, side_executor=side_executor)
+        # from here the nodes check the flag: bind_runtime may run long, stoppable work (the
+        # driver's homing, which must end by disabling the amplifier), then the spin loop
+        stop.raising = False
         for node in nodes:
             bind = getattr(node, "bind_runtime", None)
             if bind is not None:
                 bind(runtime)
-        stop.raising = False  # from here the spin loop checks the flag
         for node in nodes:
             forever = getattr(node, "run_forever", None)
             if callable(forever) and not stop.is_set():
