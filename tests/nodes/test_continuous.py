@@ -201,7 +201,13 @@ def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
         mode="realtime",
         continuous=True,
         collect=False,
-        params={"amplifier": {"watchdog_timeout_s": watchdog}},
+        # the thesis GA gains (the harness' default) on the arm they were tuned for, link 1
+        # (graph.yaml's default is the rig, quanser_stage2, which has its own gains)
+        params={
+            "amplifier": {"watchdog_timeout_s": watchdog},
+            "plant": {"preset": "link1"},
+            "controller": {"preset": "link1"},
+        },
     )
     try:
         probe = Node("continuous_probe", namespace="/flexlink", context=graph.context)
