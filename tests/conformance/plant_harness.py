@@ -22,7 +22,9 @@ from typing import Any
 import rclpy
 from ament_index_python.packages import get_package_prefix
 from diagnostic_msgs.msg import DiagnosticArray
+from flexlink_hardware.motion import MoveSettings
 from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS
+from flexlink_sim.params import load_preset
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -261,3 +263,16 @@ def stamp_ns(msg: Any) -> int:
 
 def angle_of_counts(counts: int, cpr: int) -> float:
     return counts * 2.0 * math.pi / cpr
+
+
+#: One count of the default preset's motor-shaft encoder at the hub [rad].
+_COUNT_RAD = 2 * math.pi / load_preset("link1").encoder.counts_per_rev
+
+
+def reset_tolerance(proc: PlantProcess) -> float:
+    """How near ``theta0`` a reset leaves the hub [rad]: the sim plant sets its state (two
+    counts of quantization); a driver servoes the hub there (its move's target tolerance: a
+    12-bit DAC at kp 10 V/rad resolves ~5e-4 rad, coarser than the motor-shaft encoder)."""
+    if proc.executable == "plant":
+        return 2 * _COUNT_RAD
+    return max(2 * _COUNT_RAD, MoveSettings().target_tolerance_rad)

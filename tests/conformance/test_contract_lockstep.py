@@ -11,9 +11,8 @@ import math
 
 import numpy as np
 import pytest
-from flexlink_hardware.motion import MoveSettings
 from flexlink_sim.params import load_preset
-from plant_harness import PlantProcess, Probe, stamp_ns
+from plant_harness import PlantProcess, Probe, reset_tolerance, stamp_ns
 
 from flexlink_msgs.srv import ResetEpisode
 
@@ -23,15 +22,6 @@ MODE = "lockstep"
 #: The plant node's default preset (link1): motor-shaft encoder, 4096 x N_r counts per hub rev.
 COUNTS_PER_REV = load_preset("link1").encoder.counts_per_rev
 COUNT_RAD = 2 * math.pi / COUNTS_PER_REV
-
-
-def reset_tolerance(proc: PlantProcess) -> float:
-    """How near ``theta0`` a reset leaves the hub [rad]: the sim plant sets its state (two
-    counts of quantization); a driver servoes the hub there (its move's target tolerance: a
-    12-bit DAC at kp 10 V/rad resolves ~5e-4 rad, coarser than the motor-shaft encoder)."""
-    if proc.executable == "plant":
-        return 2 * COUNT_RAD
-    return max(2 * COUNT_RAD, MoveSettings().target_tolerance_rad)
 
 
 def _angles(rec) -> tuple[np.ndarray, np.ndarray]:

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
 from flexlink_sim.node_support import fifo_permitted
 from flexlink_sim.params import load_preset
-from plant_harness import PlantProcess, Probe, stamp_ns
+from plant_harness import PlantProcess, Probe, reset_tolerance, stamp_ns
 
 pytestmark = pytest.mark.graph
 
@@ -34,7 +35,7 @@ def _angles(rec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_rates_stamps_units_and_frames(plant: tuple[PlantProcess, Probe]) -> None:
-    _, probe = plant
+    proc, probe = plant
     reset, run, rec = probe.episode(lambda j: 0.0, duration_s=0.5)
     assert reset.success, reset.message
     assert run.success, run.message
@@ -67,29 +68,51 @@ def test_rates_stamps_units_and_frames(plant: tuple[PlantProcess, Probe]) -> Non
         assert math.isclose(m.angle_rad, m.counts * 2 * math.pi / m.counts_per_rev)
     js = rec.joint[-1]
     assert list(js.name) == ["hub"] and len(js.position) == 1 and len(js.velocity) == 1
-    # at rest with zero drive: the hub stays within a count of where it was reset
-    assert max(abs(m.angle_rad) for m in enc) <= 2 * 2 * math.pi / COUNTS_PER_REV
+    # at rest with zero drive: the hub stays where the reset left it (a driver's reset is a
+    # servo move: it ends within its target tolerance, then relaxes by a few counts)
+    two_counts = 2 * 2 * math.pi / COUNTS_PER_REV
+    assert max(abs(m.angle_rad) for m in enc) <= reset_tolerance(proc) + two_counts
     assert max(abs(m.tip_deflection_m) for m in rec.strain) < 1e-3
 
 
 def test_missing_command_means_zero_drive(plant: tuple[PlantProcess, Probe]) -> None:
     """The amplifier dies at tick 150: after the plant's drive timeout (50 ms) the hub coasts.
 
-    Coasting means no mean acceleration: a quadratic fit over 380 ms (more than two periods of
-    the first flexible mode, whose vibration makes the coasting hub's rate oscillate) gives an
-    acceleration far below the driven one.
+    The probe answers ticks late when the machine is busy (its readings queue), so it dies
+    at a wall time: when it has seen tick 150. Readings are stamped with the wall clock, so
+    coasting is judged from the readings stamped 50 ms (the drive timeout) plus 30 ms of
+    slack after that moment. Coasting means no mean acceleration: a quadratic fit over at
+    least 250 ms (more than two periods of the first flexible mode, whose vibration makes
+    the coasting hub's rate oscillate) gives an acceleration far below the driven one (friction
+    may decelerate the hub, so the fitted acceleration is compared signed, in the driven
+    direction, and in size).
     """
     _, probe = plant
-    reset, run, rec = probe.episode(lambda j: 0.1 if j < 150 else None, duration_s=0.6)
+    died_ns: list[int] = []
+
+    def drive(j: int) -> float | None:
+        if j < 150 and not died_ns:
+            return 0.1
+        if not died_ns:
+            died_ns.append(time.time_ns())
+        return None
+
+    reset, run, rec = probe.episode(drive, duration_s=1.0)
     assert reset.success, reset.message
-    ticks, angles = _angles(rec)
+    assert died_ns, "the probe never saw tick 150"
+    enc = sorted(rec.encoder, key=lambda m: m.tick)
+    ticks = np.array([m.tick for m in enc])
+    angles = np.array([m.angle_rad for m in enc])
+    stamps = np.array([stamp_ns(m) for m in enc])
     t = ticks * DT_S
     drv = (ticks >= 20) & (ticks < 150)
     acc_driven = 2 * np.polyfit(t[drv], angles[drv], 2)[0]
     if acc_driven < 1.0:
         pytest.skip(f"machine too loaded: drives came later than the timeout ({run.message})")
-    after = ticks >= 220
+    after = stamps > died_ns[0] + 80_000_000
+    if np.count_nonzero(after) < 250:
+        pytest.skip(f"machine too loaded: the probe saw tick 150 too late ({run.message})")
     acc_after = 2 * np.polyfit(t[after], angles[after], 2)[0]
-    assert abs(acc_after) < 0.3 * acc_driven, (acc_driven, acc_after)
+    assert acc_after < 0.3 * acc_driven and abs(acc_after) < acc_driven, (acc_driven, acc_after)
     reset, _run, _ = probe.episode(lambda j: 0.0, theta0=0.0, duration_s=0.05)
     assert reset.success

@@ -118,7 +118,9 @@ def test_homing_on_the_low_switch_finds_the_true_zero() -> None:
     assert io.read().angle_rad == pytest.approx(
         board.state().hub_angle_rad, abs=2 * s.rad_per_count
     )
-    assert abs(board.state().hub_angle_rad) < 3 * s.rad_per_count
+    # and the move home ended within its target tolerance (an angle: the motor-shaft encoder
+    # resolves finer than the move's servo holds the hub)
+    assert abs(board.state().hub_angle_rad) < MoveSettings().target_tolerance_rad
 
 
 @pytest.mark.skipif(quanser_available(), reason="the Quanser HIL API is installed here")

@@ -18,7 +18,7 @@ import rclpy
 from ament_index_python.packages import get_package_prefix
 from flexlink_bringup.episode import EpisodeClient
 from flexlink_record.metadata import default_qos
-from flexlink_record.writer import BagWriter
+from flexlink_record.writer import BagWriter, WriterOptions
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
@@ -71,8 +71,12 @@ def write_episode_bag(
     """Write ``ep`` as encoder / strain-gauge / setpoint topics with :class:`BagWriter`.
 
     ``duration_s``: the episode length the setpoint announces (as the plant's reset does).
+    Chunks close by size (16 KiB, about 200 ticks), never by age: a chunk's age is wall time,
+    and how many chunks a quickly written synthetic bag gets must not depend on the machine's
+    speed (a bag cut at 60 % must keep its first chunks on an idle machine too).
     """
-    with BagWriter(path) as bag:
+    options = WriterOptions(chunk_size_bytes=16 << 10, chunk_duration_s=3600.0)
+    with BagWriter(path, options) as bag:
         enc = bag.add_topic(f"{prefix}/encoder", "flexlink_msgs/msg/EncoderReading")
         sg = bag.add_topic(f"{prefix}/strain_gauge", "flexlink_msgs/msg/StrainGaugeReading")
         sp = bag.add_topic(  # offered as the plant offers it: latched (LATCHED_QOS)

@@ -75,7 +75,8 @@ def test_the_settings_preset_gives_way_to_the_running_plant_and_progress_is_prin
     out = tmp_path / "out"
     proc = _tune(tmp_path, out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "the running plant has preset 'link1'; the settings said 'link2'" in proc.stderr
+    said = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())["episode"]["preset"]
+    assert f"the running plant has preset 'link1'; the settings said '{said}'" in proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ": iteration " in ln]
     assert len(lines) >= 2 and "ga graph: iteration 1/2" in lines[0], proc.stderr
     checkpoints = list(out.rglob("*.json"))
