@@ -1,7 +1,9 @@
 """The lockstep controller answers ticks in sequence, whatever order the readings come in.
 
 ``strict_tick_order`` (lockstep): a tick whose predecessor is not answered yet waits for the
-plant's resend of the predecessor. A real controller node and a real subscription of its
+plant's resend of the predecessor, and an episode's ticks wait for its setpoint (the plant's
+reset stamps it with the episode's tick-0 stamp; it travels on another topic and may come after
+the first readings). A real controller node and a real subscription of its
 ``motor_voltage`` in this process; the readings go straight into the node's callbacks, in the
 orders a lossy best-effort link can produce, and the test reads the ticks of the commands that
 come out. A regression test: a fresh controller that got tick 1 before tick 0 answered tick 1,
@@ -20,7 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from flexlink_msgs.msg import EncoderReading, MotorCommand, StrainGaugeReading
+from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
 
 pytestmark = pytest.mark.graph
 
@@ -34,6 +36,7 @@ class Loop:
         )
         self.listener = rclpy.create_node("tick_order_listener", context=context)
         self.answered: list[int] = []
+        self.volts: list[float] = []
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.listener.create_subscription(MotorCommand, "/motor_voltage", self._on_command, qos)
         self.executor = SingleThreadedExecutor(context=context)
@@ -45,6 +48,13 @@ class Loop:
 
     def _on_command(self, msg: MotorCommand) -> None:
         self.answered.append(int(msg.tick))
+        self.volts.append(float(msg.voltage_v))
+
+    def setpoint(self, origin_ms: int = 0, theta_d: float = 0.0) -> None:
+        """The reset's setpoint of the episode whose tick 0 is stamped ``origin_ms``."""
+        msg = Setpoint(hub_angle_rad=theta_d)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(origin_ms * 1_000_000, 10**9)
+        self.controller._on_setpoint(msg)
 
     def feed(self, tick: int, origin_ms: int = 0, strain: bool = True) -> None:
         """Both readings of ``tick`` (stamp = origin + tick ms), or the encoder only."""
@@ -71,6 +81,7 @@ def loop() -> Iterator[Loop]:
     context = rclpy.Context()
     rclpy.init(context=context)
     made = Loop(context)
+    made.setpoint(0)  # the first episode's setpoint (each test's episode at origin 0)
     try:
         yield made
     finally:
@@ -92,6 +103,7 @@ def test_tick_1_before_tick_0_waits_for_tick_0(loop: Loop) -> None:
 def test_a_late_tick_0_of_the_next_episode(loop: Loop) -> None:
     for j in range(4):
         loop.feed(j)
+    loop.setpoint(10)
     loop.feed(1, origin_ms=10)  # episode 2 (sim time carries on): tick 1 before tick 0
     loop.feed(0, origin_ms=10)
     loop.feed(2, origin_ms=10)
@@ -115,8 +127,27 @@ def test_a_controller_joining_a_running_episode(loop: Loop) -> None:
 
 
 def test_a_restarted_plant_starts_again_at_tick_0(loop: Loop) -> None:
+    loop.setpoint(1000)
     for j in range(3):
         loop.feed(j, origin_ms=1000)
+    loop.setpoint(0)
     loop.feed(0)  # a new plant process: sim time from 0 again (older stamps)
     loop.feed(1)
     assert loop.ticks(5) == [0, 1, 2, 0, 1]
+
+
+def test_readings_before_their_episodes_setpoint_wait_for_it(loop: Loop) -> None:
+    for j in range(3):
+        loop.feed(j)
+    assert loop.ticks(3) == [0, 1, 2]
+    # episode 2 starts at 10 ms with theta_d = 0.3 rad; its first readings come first
+    loop.feed(0, origin_ms=10)
+    loop.feed(1, origin_ms=10)
+    assert loop.ticks(4) == [0, 1, 2]  # held: answered with the old setpoint they'd be wrong
+    assert loop.controller.counters["awaiting_setpoint"] >= 1
+    loop.setpoint(10, theta_d=0.3)
+    loop.feed(2, origin_ms=10)
+    assert loop.ticks(6) == [0, 1, 2, 0, 1, 2]
+    assert loop.controller.theta_d == 0.3
+    # PD on theta_d - theta: the held tick 0 (theta 0) is answered towards the new setpoint
+    assert loop.volts[3] > 0.0 and loop.volts[0] == 0.0

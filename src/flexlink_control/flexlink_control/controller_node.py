@@ -311,9 +311,17 @@ class ControllerNode(Node):
         self._m_cmd.header.frame_id = "hub"
         self.answered_tick = -1
         self.answered_stamp = -1
+        # strict (lockstep): the stamp of the newest setpoint from the topic [ns]. A plant's
+        # reset stamps its setpoint with the coming episode's tick-0 stamp; a reading of tick j
+        # stamped s belongs to the episode that started at s - j * dt, and is answered only once
+        # that episode's setpoint is in (the setpoint and the readings travel on different
+        # topics, and a busy machine delivers them in any order).
+        self.dt_ns = round(1e9 / float(v["sample_rate_hz"]))
+        self.setpoint_stamp_ns = -1
         self.need_reset = True
         self.counters = {
             "deferred": 0,
+            "awaiting_setpoint": 0,
             "answers": 0,
             "repeats": 0,
             "episodes": 0,
@@ -327,9 +335,14 @@ class ControllerNode(Node):
         self.last_refusal = ""
         self.pub_cmd = self.create_publisher(MotorCommand, "motor_voltage", COMMAND_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # The setpoint subscription first: rclpy's executor serves ready subscriptions in the
+        # order they were created, so when a busy machine delivers the reset's setpoint and
+        # the first readings of the episode at once, the setpoint is taken before tick 0 is
+        # answered (created after, the first ticks were answered with the previous setpoint:
+        # a lockstep episode then started late by as many ticks as queued).
+        self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
         self.create_subscription(EncoderReading, "encoder", self._on_encoder, SENSOR_QOS)
         self.create_subscription(StrainGaugeReading, "strain_gauge", self._on_strain, SENSOR_QOS)
-        self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
         self.pub_setpoint = self.create_publisher(Setpoint, "setpoint", LATCHED_QOS)
         # The running move of the move_hub action: goal handle, tracker, done future.
         self.move: _Move | None = None
@@ -424,6 +437,32 @@ class ControllerNode(Node):
             )
 
     def _on_setpoint(self, msg: Setpoint) -> None:
+        try:
+            self._take_setpoint(msg)
+        finally:
+            # a refused setpoint still opens its episode (run with the previous theta_d, the
+            # refusal logged): a lockstep episode must not wait for a setpoint forever
+            stamp = msg.header.stamp
+            self.setpoint_stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            if self.strict:
+                self._answer_awaiting_setpoint()
+
+    def _answer_awaiting_setpoint(self) -> None:
+        """Strict: answer the first complete reading of the episode the setpoint opened."""
+        ready = [
+            k
+            for k, (e, g) in self.pending.items()
+            if e is not None and g is not None and self._episode_open(k)
+        ]
+        if ready:
+            self._maybe_answer(min(ready, key=lambda k: (k[1] - k[0] * self.dt_ns, k[0])))
+
+    def _episode_open(self, key: tuple[int, int]) -> bool:
+        """Tell whether the setpoint of the episode of reading ``key`` (tick, stamp) is in."""
+        tick, stamp_ns = key
+        return stamp_ns - tick * self.dt_ns <= self.setpoint_stamp_ns
+
+    def _take_setpoint(self, msg: Setpoint) -> None:
         value = float(msg.hub_angle_rad)
         if not math.isfinite(value):
             self.counters["refused_parameters"] += 1
@@ -484,6 +523,10 @@ class ControllerNode(Node):
             self._publish_command(*cached)
             return
         tick, stamp_ns = key
+        if self.strict and not self._episode_open(key):
+            self.pending[key] = [enc, sg]  # answered when the setpoint comes (_on_setpoint)
+            self.counters["awaiting_setpoint"] += 1
+            return
         new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
             tick < self.answered_tick and stamp_ns > self.answered_stamp
         )

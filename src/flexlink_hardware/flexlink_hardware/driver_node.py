@@ -485,7 +485,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             self.reset_time = time.monotonic()  # run_episode waits setpoint_settle_s after it
             self.pub_setpoint.publish(
                 Setpoint(
-                    header=self._header_stamp(self._now_ns_for_tick(0)),
+                    header=self._header_stamp(self._next_episode_start_ns()),
                     hub_angle_rad=setpoint,
                     tip_position_m=self.link_length_m * setpoint,
                     duration_s=duration,

@@ -169,8 +169,9 @@ class AmplifierNode(Node):
         }
         self.pub_drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(MotorCommand, "motor_voltage", self._on_command, COMMAND_QOS)
+        # setpoint first: ready subscriptions are served in creation order (controller_node)
         self.create_subscription(Setpoint, "setpoint", self._on_setpoint, LATCHED_QOS)
+        self.create_subscription(MotorCommand, "motor_voltage", self._on_command, COMMAND_QOS)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wd_timer = self.create_timer(

@@ -460,7 +460,7 @@ class PlantNode(Node):
             self.limit_state = (False, False)
             self.pub_setpoint.publish(
                 Setpoint(
-                    header=self._header_stamp(self._now_ns_for_tick(0)),
+                    header=self._header_stamp(self._next_episode_start_ns()),
                     hub_angle_rad=setpoint,
                     tip_position_m=self.link_length_m * setpoint,
                     duration_s=duration,
@@ -497,7 +497,7 @@ class PlantNode(Node):
             self.duration_s = duration
             self.pub_setpoint.publish(
                 Setpoint(
-                    header=self._header_stamp(self._now_ns_for_tick(0)),
+                    header=self._header_stamp(self._next_episode_start_ns()),
                     hub_angle_rad=self.setpoint_rad,
                     tip_position_m=self.link_length_m * self.setpoint_rad,
                     duration_s=duration,
@@ -519,6 +519,16 @@ class PlantNode(Node):
         return response
 
     # ------------------------------------------------------------------ episode
+    def _next_episode_start_ns(self) -> int:
+        """Return the stamp of the next episode's tick 0 [ns], which its setpoint carries.
+
+        Lockstep: sim time carries on from the last stamp (run_episode starts there); realtime:
+        now (a lower bound: the wall clock at tick 0 is later).
+        """
+        if self.mode == "lockstep":
+            return self.last_stamp_ns + self.dt_ns
+        return int(self.get_clock().now().nanoseconds)
+
     def _now_ns_for_tick(self, j: int) -> int:
         if self.mode == "lockstep":
             return self.sim_offset_ns + j * self.dt_ns
