@@ -23,7 +23,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_bringup.episode import init_context
 from flexlink_sim.node_support import LATCHED_QOS
-from graph_harness import PROBE_QOS, RunningGraph, node_log, spin_until, start_graph
+from graph_harness import PROBE_QOS, ROOT, RunningGraph, node_log, spin_until, start_graph
 from rclpy.action import ActionClient
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
@@ -192,6 +192,9 @@ class TrippedError(Exception):
 #: are not about the watchdog; the kill test keeps the default.
 MOVE_WATCHDOG_S = 0.1
 
+#: The rig preset's gains (config/gains/quanser_stage2_ga.yaml), the launch file's default.
+RIG_GAINS = ROOT / "config" / "gains" / "quanser_stage2_ga.yaml"
+
 
 @pytest.fixture
 def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
@@ -201,13 +204,10 @@ def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
         mode="realtime",
         continuous=True,
         collect=False,
-        # the thesis GA gains (the harness' default) on the arm they were tuned for, link 1
-        # (graph.yaml's default is the rig, quanser_stage2, which has its own gains)
-        params={
-            "amplifier": {"watchdog_timeout_s": watchdog},
-            "plant": {"preset": "link1"},
-            "controller": {"preset": "link1"},
-        },
+        # what flexlink up --forever and sim.launch.py run by default: the rig's preset
+        # (graph.yaml, quanser_stage2) with its GA gains
+        gains=RIG_GAINS,
+        params={"amplifier": {"watchdog_timeout_s": watchdog}},
     )
     try:
         probe = Node("continuous_probe", namespace="/flexlink", context=graph.context)

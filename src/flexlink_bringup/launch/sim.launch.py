@@ -6,7 +6,9 @@ recorder and optionally the Foxglove bridge, from the same YAML as ``flexlink up
     ros2 launch flexlink_bringup sim.launch.py plant:=driver record:=false view:=true
 
 Arguments: ``mode`` (realtime|lockstep), ``continuous`` (true|false), ``model`` (amm|fem),
-``preset`` (link1|link2|path), ``gains`` (ROS parameter file, default the thesis' GA gains),
+``preset`` (default quanser_stage2, the rig as built, as ``flexlink up``; link1, link2 for the
+thesis; or a path), ``gains`` (ROS parameter file, default the rig's GA gains
+config/gains/quanser_stage2_ga.yaml; the thesis' are thesis_ga.yaml, for link1),
 ``record`` (true|false), ``runs_dir`` (where the recorder's bag goes), ``plant`` (sim|driver),
 ``view`` (true|false). By default (realtime, ``continuous:=true``) the graph runs continuously,
 like ``flexlink up --forever``: the sensors stream at 1 kHz from start-up, the controller holds
@@ -55,7 +57,7 @@ def _refuse_a_second_graph(context: LaunchContext) -> list:
 def generate_launch_description() -> LaunchDescription:
     share = FindPackageShare("flexlink_bringup")
     graph_yaml = PathJoinSubstitution([share, "config", "graph.yaml"])
-    default_gains = PathJoinSubstitution([share, "config", "gains", "thesis_ga.yaml"])
+    default_gains = PathJoinSubstitution([share, "config", "gains", "quanser_stage2_ga.yaml"])
     mode = LaunchConfiguration("mode")
     model = LaunchConfiguration("model")
     preset = LaunchConfiguration("preset")
@@ -99,8 +101,9 @@ def generate_launch_description() -> LaunchDescription:
         ),
         DeclareLaunchArgument(
             "preset",
-            default_value="link1",
-            description="physical preset (link1, link2 or a YAML path)",
+            default_value="quanser_stage2",
+            description="physical preset (quanser_stage2, quanser_stage1, link1, link2 or a YAML "
+            "path); the default is flexlink up's",
         ),
         DeclareLaunchArgument(
             "gains",
