@@ -30,9 +30,13 @@ pytestmark = pytest.mark.graph
 class Loop:
     """A strict-order controller, and the ticks of every command it publishes."""
 
-    def __init__(self, context: rclpy.Context) -> None:
+    def __init__(self, context: rclpy.Context, setpoint_wait_s: float = 2.0) -> None:
         self.controller = ControllerNode(
-            context=context, parameter_overrides=[Parameter("strict_tick_order", value=True)]
+            context=context,
+            parameter_overrides=[
+                Parameter("strict_tick_order", value=True),
+                Parameter("setpoint_wait_s", value=setpoint_wait_s),
+            ],
         )
         self.listener = rclpy.create_node("tick_order_listener", context=context)
         self.answered: list[int] = []
@@ -151,3 +155,22 @@ def test_readings_before_their_episodes_setpoint_wait_for_it(loop: Loop) -> None
     assert loop.controller.theta_d == 0.3
     # PD on theta_d - theta: the held tick 0 (theta 0) is answered towards the new setpoint
     assert loop.volts[3] > 0.0 and loop.volts[0] == 0.0
+
+
+def test_without_a_setpoint_an_episode_starts_after_setpoint_wait_s() -> None:
+    """A plant that publishes no setpoint at its resets: held, then answered, counted."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    loop = Loop(context, setpoint_wait_s=0.2)
+    try:
+        loop.feed(0, origin_ms=50)
+        assert loop.ticks(1) == []  # held (ticks() waited 2 s; the wait is re-checked on input)
+        loop.feed(0, origin_ms=50)  # the plant's resend of the unanswered tick
+        loop.feed(1, origin_ms=50)
+        assert loop.ticks(2) == [0, 1]
+        assert loop.controller.counters["setpoint_timeouts"] == 1
+    finally:
+        loop.executor.shutdown()
+        loop.controller.destroy_node()
+        loop.listener.destroy_node()
+        context.try_shutdown()

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -204,6 +205,16 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         read_only=True,
     ),
     ParamSpec(
+        "setpoint_wait_s",
+        2.0,
+        "strict_tick_order: how long the first reading of an episode waits for the setpoint "
+        "the plant's reset stamped with the episode's tick-0 stamp, before it is answered with "
+        "the current theta_d [s] (wall time)",
+        low=0.0,
+        high=60.0,
+        read_only=True,
+    ),
+    ParamSpec(
         "sample_rate_hz",
         1000.0,
         "tick rate of the graph [Hz]",
@@ -318,10 +329,14 @@ class ControllerNode(Node):
         # topics, and a busy machine delivers them in any order).
         self.dt_ns = round(1e9 / float(v["sample_rate_hz"]))
         self.setpoint_stamp_ns = -1
+        self.setpoint_wait_s = float(v["setpoint_wait_s"])
+        # the episode start [ns] whose setpoint a reading waits for, and since when [monotonic s]
+        self.awaiting: tuple[int, float] | None = None
         self.need_reset = True
         self.counters = {
             "deferred": 0,
             "awaiting_setpoint": 0,
+            "setpoint_timeouts": 0,
             "answers": 0,
             "repeats": 0,
             "episodes": 0,
@@ -457,6 +472,32 @@ class ControllerNode(Node):
         if ready:
             self._maybe_answer(min(ready, key=lambda k: (k[1] - k[0] * self.dt_ns, k[0])))
 
+    def _awaits_setpoint(self, key: tuple[int, int]) -> bool:
+        """Strict: hold a reading that opens an episode until that episode's setpoint is in.
+
+        Held at most ``setpoint_wait_s`` of wall time from the first time this episode's
+        reading came (re-checked on every reading and setpoint: the plant resends unanswered
+        ticks); then answered with the current ``theta_d``, counted (``setpoint_timeouts``) and
+        logged: a plant that publishes no setpoint at its resets still runs, a second slower.
+        """
+        if self._episode_open(key):
+            self.awaiting = None
+            return False
+        start_ns = key[1] - key[0] * self.dt_ns
+        now = time.monotonic()
+        if self.awaiting is None or self.awaiting[0] != start_ns:
+            self.awaiting = (start_ns, now)
+        if now - self.awaiting[1] < self.setpoint_wait_s:
+            self.counters["awaiting_setpoint"] += 1
+            return True
+        self.awaiting = None
+        self.counters["setpoint_timeouts"] += 1
+        self.get_logger().warning(
+            f"no setpoint stamped {start_ns} ns (the start of the episode of tick {key[0]}) "
+            f"within {self.setpoint_wait_s} s: answering with theta_d = {self.theta_d} rad"
+        )
+        return False
+
     def _episode_open(self, key: tuple[int, int]) -> bool:
         """Tell whether the setpoint of the episode of reading ``key`` (tick, stamp) is in."""
         tick, stamp_ns = key
@@ -523,15 +564,14 @@ class ControllerNode(Node):
             self._publish_command(*cached)
             return
         tick, stamp_ns = key
-        if self.strict and not self._episode_open(key):
-            self.pending[key] = [enc, sg]  # answered when the setpoint comes (_on_setpoint)
-            self.counters["awaiting_setpoint"] += 1
-            return
         new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
             tick < self.answered_tick and stamp_ns > self.answered_stamp
         )
         follows = tick == self.answered_tick + 1 and stamp_ns > self.answered_stamp
         joins = tick >= 2 and (new_episode or self.answered_tick < 0)
+        if self.strict and (tick == 0 or not follows) and self._awaits_setpoint(key):
+            self.pending[key] = [enc, sg]  # answered when the setpoint comes (_on_setpoint)
+            return
         if self.strict and tick > 0 and not follows and not joins:
             # The previous tick is not answered yet (a lost or late message, also tick 0 of an
             # episode): answer in order once the plant has resent it, so the filters see the
