@@ -63,6 +63,20 @@ def test_modes_reports_the_parameters_it_used(capsys: pytest.CaptureFixture[str]
     assert out["encoder_counts_per_rev"] == 204_800
     assert out["EI"] == pytest.approx(out["youngs_modulus"] * 0.0381 * 0.000889**3 / 12)
     assert len(out["frequencies_hz"]) == 2 and len(out["beta_L"]) == 2
+    assert out["modal_zeta"] == 0.02 and out["mode2_zeta"] == 0.02  # no damping.mode2_zeta
+
+
+def test_modes_reports_the_second_ratio(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    src = Path(__file__).resolve().parents[2] / "config" / "link1.yaml"
+    text = src.read_text(encoding="utf-8").replace("damping:\n", "damping:\n  mode2_zeta: 0.07\n")
+    preset = tmp_path / "two_ratios.yaml"
+    preset.write_text(text, encoding="utf-8")
+    out = _json(capsys, ["modes", "--preset", str(preset), "--json"])
+    assert (out["modal_zeta"], out["mode2_zeta"]) == (0.02, 0.07)
+    assert main(["modes", "--preset", str(preset)]) == 0
+    assert "zeta 0.02 (modes 2+: 0.07)" in capsys.readouterr().out
 
 
 def test_modes_table_and_errors(capsys: pytest.CaptureFixture[str]) -> None:

@@ -14,6 +14,7 @@ Non-dimensional beam quantities: ``xi = x / L``, ``lambda = beta L`` with
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -31,6 +32,7 @@ __all__ = [
     "fem_element_matrices",
     "fem_model",
     "modal_damping",
+    "mode_ratios",
     "solve_amm_modes",
     "static_tip_stiffness",
 ]
@@ -409,7 +411,7 @@ def amm_model(
     hub_inertia: float,
     tip_mass: float,
     tip_inertia: float,
-    modal_zeta: float,
+    modal_zeta: float | Sequence[float],
     hub_friction: float = 0.0,
     root_compliance: float = 0.0,
 ) -> BeamModel:
@@ -428,8 +430,10 @@ def amm_model(
         ``theta = sum phi_i'(0) q_i``, ``y(x) = w(x) - x theta``.
     length_m, EI, rho_A, hub_inertia, tip_mass, tip_inertia : float
         SI values, see :func:`solve_amm_modes`.
-    modal_zeta : float
-        Damping ratio of every flexible mode: ``D = diag(0, 2 zeta omega_j)`` in modal units.
+    modal_zeta : float or sequence of float
+        Damping ratio of every flexible mode: ``D = diag(0, 2 zeta_j omega_j)`` in modal units;
+        a float for every mode, or the ratios of modes 1, 2, ... in ascending frequency, the
+        last repeated for the higher modes (:func:`mode_ratios`).
     hub_friction : float
         Viscous hub friction [N m s/rad], adds ``b a a^T`` with ``theta = a @ q``.
     root_compliance : float
@@ -454,7 +458,7 @@ def amm_model(
     L = length_m
     n = len(modes.beta_L)
     w2 = modes.omega_rad_s**2
-    damp = 2.0 * modal_zeta * modes.omega_rad_s
+    damp = 2.0 * mode_ratios(modal_zeta, n) * modes.omega_rad_s
     ends = np.array([0.0, L])
     phi_end = modes.shape_matrix(ends, 0)  # (2, n_shapes)
     dphi_end = modes.shape_matrix(ends, 1)
@@ -623,7 +627,7 @@ def fem_model(
     hub_inertia: float,
     tip_mass: float,
     tip_inertia: float,
-    modal_zeta: float,
+    modal_zeta: float | Sequence[float],
     hub_friction: float = 0.0,
     root_compliance: float = 0.0,
 ) -> BeamModel:
@@ -637,7 +641,8 @@ def fem_model(
     ``alpha M + beta K``): with the mass-normalized modes ``Phi`` of the free (hub) system,
     ``K Phi = M Phi Omega^2``, ``Phi^T M Phi = I``, ``C = M Phi_f diag(2 zeta omega_f)
     Phi_f^T M`` over the flexible modes (the rigid mode undamped), so every flexible mode has
-    the ratio ``zeta``; plus hub friction ``b a a^T``.
+    the ratio ``zeta`` (or mode ``j`` the ratio ``zeta_j``, :func:`mode_ratios`); plus hub
+    friction ``b a a^T``.
 
     Parameters
     ----------
@@ -648,8 +653,8 @@ def fem_model(
         ``hub`` = theta free (frequencies of the whole system without the rigid zero).
     length_m, EI, rho_A, hub_inertia, tip_mass, tip_inertia : float
         SI values.
-    modal_zeta : float
-        Damping ratio of every flexible mode (as :func:`amm_model`).
+    modal_zeta : float or sequence of float
+        Damping ratio of every flexible mode, or of modes 1, 2, ... (as :func:`amm_model`).
     hub_friction : float
         Viscous hub friction [N m s/rad].
     root_compliance : float
@@ -736,9 +741,28 @@ def fem_model(
     )
 
 
-def modal_damping(M: FloatArray, K: FloatArray, zeta: float) -> FloatArray:
+def mode_ratios(zeta: float | Sequence[float], n: int) -> FloatArray | float:
+    """Damping ratios of ``n`` flexible modes (ascending frequency) from a float or a sequence.
+
+    A float is returned as it is (every mode that ratio: the arithmetic of a single ratio stays
+    the same); a sequence ``(zeta_1, zeta_2, ...)`` becomes an array of length ``n``, its last
+    value repeated for the modes it does not name. Every ratio must be finite and >= 0.
+    """
+    if isinstance(zeta, int | float | np.floating):
+        return float(zeta)
+    z = np.asarray(zeta, dtype=float)
+    if z.ndim != 1 or z.size == 0 or not np.all(np.isfinite(z)) or np.any(z < 0.0):
+        raise BeamError(f"modal damping ratios must be finite and >= 0, got {zeta!r}")
+    if z.size >= n:
+        return z[:n].copy()
+    return np.concatenate([z, np.full(n - z.size, z[-1])])
+
+
+def modal_damping(M: FloatArray, K: FloatArray, zeta: float | Sequence[float]) -> FloatArray:
     """Damping matrix giving every flexible mode of ``(M, K)`` the ratio ``zeta``.
 
+    ``zeta`` may be a sequence: mode ``j`` (ascending frequency) gets ``zeta_j``, the last
+    ratio repeated for the higher modes (:func:`mode_ratios`).
     ``C = M Phi_f diag(2 zeta omega_f) Phi_f^T M`` with the mass-normalized eigenvectors of
     ``K phi = omega^2 M phi`` (``Phi^T M Phi = I``, so ``Phi^T C Phi = diag(2 zeta omega)``);
     modes with ``omega^2 <= 1e-9 max(omega^2)`` (the rigid hub rotation) get no damping.
@@ -747,21 +771,21 @@ def modal_damping(M: FloatArray, K: FloatArray, zeta: float) -> FloatArray:
     ----------
     M, K : ndarray, shape (n, n)
         Symmetric mass (positive definite) and stiffness (positive semi-definite) matrices.
-    zeta : float
-        Modal damping ratio (>= 0).
+    zeta : float or sequence of float
+        Modal damping ratio (>= 0), or the ratios of flexible modes 1, 2, ...
 
     Returns
     -------
     ndarray, shape (n, n)
         Symmetric damping matrix.
     """
-    if zeta == 0.0:
+    if isinstance(zeta, int | float | np.floating) and zeta == 0.0:
         return np.zeros_like(M)
     w2, phi = eigh(K, M)
     flex = w2 > 1e-9 * max(float(np.max(w2)), 1e-300)
     w = np.sqrt(w2[flex])
     Mphi = M @ phi[:, flex]
-    C = (Mphi * (2.0 * zeta * w)) @ Mphi.T
+    C = (Mphi * (2.0 * mode_ratios(zeta, int(w.size)) * w)) @ Mphi.T
     return np.asarray(0.5 * (C + C.T))
 
 

@@ -222,7 +222,7 @@ def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
             hub_inertia=J_h,
             tip_mass=m_p,
             tip_inertia=J_p,
-            modal_zeta=params.damping.modal_zeta,
+            modal_zeta=params.damping.mode_zetas,
             hub_friction=b_h,
             root_compliance=link.root_compliance_rad_nm,
         )
@@ -235,7 +235,7 @@ def build_beam(params: PlantParams, config: ModelConfig) -> BeamModel:
         hub_inertia=J_h,
         tip_mass=m_p,
         tip_inertia=J_p,
-        modal_zeta=params.damping.modal_zeta,
+        modal_zeta=params.damping.mode_zetas,
         hub_friction=b_h,
         root_compliance=link.root_compliance_rad_nm,
     )

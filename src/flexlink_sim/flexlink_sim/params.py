@@ -3,8 +3,9 @@
 A preset is a YAML file in ``config/`` (``link1.yaml``, ``link2.yaml``) holding every physical
 value the models use, each with its unit in the key name and its thesis source in a comment.
 :func:`load_preset` reads and validates one into a frozen :class:`PlantParams`; every field is
-required, must have the right type and must be finite and in range, and an error names the field
-and the file.
+required (except the optional ``damping.mode2_zeta`` and ``strain_gauge.measurement_gain``,
+whose defaults leave the model as it was without them), must have the right type and must be
+finite and in range, and an error names the field and the file.
 
 Units are SI throughout (REP 103): m, kg, s, rad, V, A, N m.
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import MISSING, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -187,11 +188,29 @@ class PayloadParams:
 class DampingParams:
     """Structural damping of the link (assumed; the thesis gives none).
 
-    ``modal_zeta`` is the damping ratio of every flexible mode, in the AMM and in the FEM alike
-    (the FEM's modal damping is built from its own modes, :func:`flexlink_sim.beam.modal_damping`).
+    ``modal_zeta`` is the damping ratio of the first flexible mode and, when ``mode2_zeta`` is
+    absent (None), of every flexible mode, in the AMM and in the FEM alike (the FEM's modal
+    damping is built from its own modes, :func:`flexlink_sim.beam.modal_damping`).
+    ``mode2_zeta`` (optional) is the ratio of the second flexible mode *and every higher one*:
+    a record determines the damping of the modes inside its bandwidth only, and the modes above
+    the second (none in the thesis' 2-mode AMM) are closer in kind to the second (stiffer,
+    shorter wavelengths) than to the first; one number for them keeps the preset small and
+    makes an identified ``zeta2`` the ratio of every mode the fit could not see separately.
     """
 
     modal_zeta: float
+    mode2_zeta: float | None = None
+
+    @property
+    def mode_zetas(self) -> float | tuple[float, float]:
+        """The ratios :func:`flexlink_sim.beam.amm_model` and ``fem_model`` take.
+
+        ``modal_zeta`` (a float: every flexible mode) when ``mode2_zeta`` is None, else
+        ``(modal_zeta, mode2_zeta)`` (mode 1, modes 2 and higher).
+        """
+        if self.mode2_zeta is None:
+            return self.modal_zeta
+        return (self.modal_zeta, self.mode2_zeta)
 
 
 @dataclass(frozen=True)
@@ -231,7 +250,17 @@ class EncoderParams:
 
 @dataclass(frozen=True)
 class StrainGaugeParams:
-    """Strain gauge bridge at the link base, its amplifier and the ADC (section 3.3.2)."""
+    """Strain gauge bridge at the link base, its amplifier and the ADC (section 3.3.2).
+
+    ``measurement_gain`` (optional, default 1: the nominal chain) is the bridge's actual
+    sensitivity over the nominal :attr:`volts_per_strain` that the eq. 3.41 calibration divides
+    by: the bridge puts out ``measurement_gain x volts_per_strain x strain`` (what the ADC
+    samples and clips), the reading divides by the nominal ``volts_per_strain``, so the
+    recorded tip deflection is ``measurement_gain`` x the eq. 3.41 deflection of the true
+    strain. It is the strain-gauge gain ``flexlink identify`` fits (``gauge_gain``): a gauge
+    factor, bridge excitation or amplifier gain off its data-sheet value, or a gauge not at
+    ``position_m``.
+    """
 
     position_m: float
     amplifier_gain: float
@@ -241,11 +270,21 @@ class StrainGaugeParams:
     adc_bits: int
     adc_range_v: float
     noise_std_v: float
+    measurement_gain: float = 1.0
 
     @property
     def volts_per_strain(self) -> float:
-        """Amplified bridge output per unit surface strain, G V_exc GF n_arms / 4 [V]."""
+        """Nominal amplified bridge output per unit surface strain, G V_exc GF n_arms / 4 [V].
+
+        The calibration's constant (:func:`flexlink_sim.sensors.strain_from_bridge`); the
+        bridge's actual output per strain is :attr:`bridge_volts_per_strain`.
+        """
         return self.amplifier_gain * self.excitation_v * self.gauge_factor * self.active_arms / 4.0
+
+    @property
+    def bridge_volts_per_strain(self) -> float:
+        """Actual bridge output per unit surface strain, ``measurement_gain x volts_per_strain``."""
+        return self.volts_per_strain * self.measurement_gain
 
     @property
     def adc_lsb_v(self) -> float:
@@ -331,6 +370,7 @@ _POSITIVE = {
         "active_arms",
         "adc_bits",
         "adc_range_v",
+        "measurement_gain",
     },
     "amplifier": {
         "current_gain_a_v",
@@ -428,6 +468,8 @@ def _check_value(section: str, f: Any, raw: Any, where: str) -> Any:
         if not isinstance(raw, str) or raw not in choices:
             raise PresetError(f"{where} must be one of {choices}, got {raw!r}")
         return raw
+    if raw is None and "None" in str(f.type):  # an optional field left empty (null)
+        return None
     if f.type in ("bool", bool):
         if not isinstance(raw, bool):
             raise PresetError(f"{where} must be true or false, got {raw!r}")
@@ -459,6 +501,8 @@ def _build_section(cls: type, data: Any, section: str, source: Path) -> Any:
     for f in fields(cls):
         where = f"{source}: field '{section}.{f.name}'"
         if f.name not in data:
+            if f.default is not MISSING:  # an optional field (docstring of its section)
+                continue
             raise PresetError(f"{where} is missing")
         values[f.name] = _check_value(section, f, data[f.name], where)
     return cls(**values)

@@ -228,7 +228,10 @@ class Plant:
         self._vel_proj[nd : 2 * nd] = minv_a / denom
         # sensors
         sg = params.strain_gauge
-        self._volt_row = m.curvature_row * (0.5 * params.link.thickness_m * sg.volts_per_strain)
+        # the bridge's actual output (measurement_gain x nominal); read back with the nominal
+        self._volt_row = m.curvature_row * (
+            0.5 * params.link.thickness_m * sg.bridge_volts_per_strain
+        )
         self._sense_cols = np.ascontiguousarray(np.column_stack([m.hub_angle_row, self._volt_row]))
         self._truth_cols = np.ascontiguousarray(
             np.column_stack(

@@ -3,9 +3,11 @@
 All functions are pure and elementwise on arrays of any shape (batch first by convention).
 
 Strain-gauge chain: surface strain at the gauge ``eps = (T/2) y''(x_g)``; amplified bridge
-output ``v = G V_exc GF n_arms eps / 4`` (assumed quarter bridge, ``n_arms = 1``); the ADC
-quantizes ``v`` (two's complement, ``2**bits`` codes over ``+-range``); the calibration of
-eq. 3.41 turns the strain back into a tip deflection ``y = 2 eps L_b^2 / (3 T)``,
+output ``v = g G V_exc GF n_arms eps / 4`` (assumed quarter bridge, ``n_arms = 1``; ``g`` the
+preset's ``strain_gauge.measurement_gain``, 1 for the nominal chain); the ADC quantizes ``v``
+(two's complement, ``2**bits`` codes over ``+-range``); the calibration divides by the nominal
+``G V_exc GF n_arms / 4`` (so the reading is ``g`` x the true strain) and eq. 3.41 turns the
+strain into a tip deflection ``y = 2 eps L_b^2 / (3 T)``,
 ``L_b = L - x_g``. For a static tip load on a cantilever and ``x_g = 0`` this is exact
 (``y''(0) = F L / EI`` and ``y(L) = F L^3 / (3 EI)``); for ``x_g > 0`` it returns
 ``(L_b / L)^3`` times the true static tip deflection.
@@ -67,8 +69,11 @@ def surface_strain(curvature_1_m: ArrayOrFloat, thickness_m: float) -> FloatArra
 
 
 def bridge_voltage(strain: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
-    """Amplified bridge output ``G V_exc GF n_arms eps / 4`` [V] (before the ADC)."""
-    return np.asarray(strain, dtype=float) * gauge.volts_per_strain
+    """Amplified bridge output ``g G V_exc GF n_arms eps / 4`` [V] (before the ADC).
+
+    ``g = gauge.measurement_gain``: the actual sensitivity over the nominal one.
+    """
+    return np.asarray(strain, dtype=float) * gauge.bridge_volts_per_strain
 
 
 def adc_quantize(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
@@ -94,7 +99,11 @@ def adc_clipped(voltage_v: ArrayLike | float, gauge: StrainGaugeParams) -> NDArr
 
 
 def strain_from_bridge(voltage_v: ArrayOrFloat, gauge: StrainGaugeParams) -> FloatArray:
-    """Invert :func:`bridge_voltage`: strain [m/m] from the sampled bridge voltage [V]."""
+    """Calibrated strain [m/m] from the sampled bridge voltage [V]: ``v / volts_per_strain``.
+
+    The nominal sensitivity: the inverse of :func:`bridge_voltage` when
+    ``gauge.measurement_gain`` is 1, else ``measurement_gain`` x the true strain.
+    """
     return np.asarray(voltage_v, dtype=float) / gauge.volts_per_strain
 
 

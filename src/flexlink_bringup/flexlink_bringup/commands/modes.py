@@ -46,7 +46,9 @@ def modes_report(
     used: ``source`` (the preset file), ``width``, ``thickness``, ``youngs_modulus``,
     ``root_compliance`` [rad/(N m)], ``beam_stiffness`` (3EI/L) and ``static_stiffness`` (with
     the root spring) [N m/rad], ``hub_viscous_friction`` [N m s/rad], ``hub_coulomb_friction``
-    [N m], ``modal_zeta``, ``gear_ratio``, ``gear_efficiency``, ``encoder_counts_per_rev`` (per
+    [N m], ``modal_zeta`` (mode 1; every mode without ``damping.mode2_zeta``), ``mode2_zeta``
+    (the ratio used for modes 2 and higher: the preset's ``damping.mode2_zeta``, or
+    ``modal_zeta`` when it has none), ``gear_ratio``, ``gear_efficiency``, ``encoder_counts_per_rev`` (per
     hub revolution) and ``encoder_resolution`` [rad].
     """
     params = load_preset(preset)
@@ -85,6 +87,11 @@ def modes_report(
         "hub_viscous_friction": params.hub.viscous_friction_nm_s_rad,
         "hub_coulomb_friction": params.hub.coulomb_friction_nm,
         "modal_zeta": params.damping.modal_zeta,
+        "mode2_zeta": (
+            params.damping.modal_zeta
+            if params.damping.mode2_zeta is None
+            else params.damping.mode2_zeta
+        ),
         "gear_ratio": params.motor.gear_ratio,
         "gear_efficiency": params.motor.gear_efficiency,
         "encoder_counts_per_rev": params.encoder.counts_per_rev,
@@ -126,7 +133,8 @@ def main(args: argparse.Namespace) -> int:
     print(
         f"static stiffness {report['static_stiffness']:.6g} N m/rad (3EI/L "
         f"{report['beam_stiffness']:.6g}, root compliance {report['root_compliance']:.6g} "
-        f"rad/(N m))   zeta {report['modal_zeta']:g}   hub friction "
+        f"rad/(N m))   zeta {report['modal_zeta']:g} (modes 2+: {report['mode2_zeta']:g})   "
+        "hub friction "
         f"{report['hub_viscous_friction']:g} N m s/rad, {report['hub_coulomb_friction']:g} N m"
     )
     header = f"{'mode':>4}  {'f [Hz]':>14}"
