@@ -66,9 +66,7 @@ def test_modes_reports_the_parameters_it_used(capsys: pytest.CaptureFixture[str]
     assert out["modal_zeta"] == 0.02 and out["mode2_zeta"] == 0.02  # no damping.mode2_zeta
 
 
-def test_modes_reports_the_second_ratio(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
+def test_modes_reports_the_second_ratio(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     src = Path(__file__).resolve().parents[2] / "config" / "link1.yaml"
     text = src.read_text(encoding="utf-8").replace("damping:\n", "damping:\n  mode2_zeta: 0.07\n")
     preset = tmp_path / "two_ratios.yaml"

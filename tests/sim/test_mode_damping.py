@@ -92,7 +92,7 @@ def test_second_ratio_absent_is_the_single_ratio_model_bit_for_bit(model: str) -
         hub_friction=p.hub.viscous_friction_nm_s_rad,
         root_compliance=link.root_compliance_rad_nm,
     )
-    old = amm_model(2, "hub", **kw) if model == "amm" else fem_model(4, "hub", **kw)  # type: ignore[arg-type]
+    old = amm_model(2, "hub", **kw) if model == "amm" else fem_model(4, "hub", **kw)
     new = build_beam(p, cfg)
     np.testing.assert_array_equal(new.D, old.D)
     same = _with(p, p.damping.modal_zeta, p.damping.modal_zeta)
@@ -111,7 +111,7 @@ def test_mode_ratios_rules() -> None:
         mode_ratios((0.02, float("nan")), 2)
 
 
-def _preset_file(tmp_path: Path, mutate) -> Path:  # noqa: ANN001
+def _preset_file(tmp_path: Path, mutate) -> Path:
     doc = yaml.safe_load((ROOT / "config" / "link1.yaml").read_text())
     mutate(doc)
     path = tmp_path / "p.yaml"

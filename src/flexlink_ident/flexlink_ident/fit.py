@@ -75,7 +75,7 @@ class FitResult:
     Attributes
     ----------
     params : PlantParams
-        The preset with the fitted values written in (``gauge_gain`` is not a preset value).
+        The preset with the fitted values written in (every parameter is a preset field).
     free : list of str
         Fitted parameter names, in order.
     values, stderr, initial : dict
@@ -356,10 +356,8 @@ def fit_record(
         raise FitError(f"a parameter is named twice in {names}")
     if not names:
         raise FitError("nothing to fit: every parameter is fixed")
-    gauge_fixed = float(fixed.pop("gauge_gain", 1.0))
     base = set_values(preset, fixed)
-    fixed_report = {**fixed, **({"gauge_gain": gauge_fixed} if gauge_fixed != 1.0 else {})}
-    initial = {n: (get_value(base, n) if n != "gauge_gain" else gauge_fixed) for n in names}
+    initial = {n: get_value(base, n) for n in names}
     refs, lo, hi = [], [], []
     for n in names:
         spec = parameter(n)
@@ -383,13 +381,12 @@ def fit_record(
     s_y = float(np.std(filt(meas_y - np.mean(meas_y)))) or 1.0
     counter = {"n": 0}
 
-    def unpack(z: FloatArray) -> tuple[PlantParams, float]:
+    def unpack(z: FloatArray) -> PlantParams:
         vals = {n: float(zi * r) for n, zi, r in zip(names, z, refs_a, strict=True)}
-        gain = vals.pop("gauge_gain", gauge_fixed)
-        return set_values(base, vals), gain
+        return set_values(base, vals)
 
     def residual(z: FloatArray) -> FloatArray:
-        p, gain = unpack(z)
+        p = unpack(z)
         sim = simulate_record(
             p,
             choice,
@@ -397,7 +394,6 @@ def fit_record(
             u_fit,
             data.dt_s,
             initial_hub_angle_rad=theta0,
-            gauge_gain=gain,
         )
         r = np.concatenate(
             [
@@ -423,7 +419,7 @@ def fit_record(
         max_nfev=max_nfev,
     )
     z = sol.x
-    p_fit, gain_fit = unpack(z)
+    p_fit = unpack(z)
     values = {n: float(zi * r) for n, zi, r in zip(names, z, refs_a, strict=True)}
     J = sol.jac
     r = sol.fun
@@ -460,9 +456,8 @@ def fit_record(
         data.input,
         data.dt_s,
         initial_hub_angle_rad=theta0,
-        gauge_gain=gain_fit,
     )
-    p_init, gain_init = unpack(z0)
+    p_init = unpack(z0)
     init_sim = simulate_record(
         p_init,
         choice,
@@ -470,7 +465,6 @@ def fit_record(
         data.input,
         data.dt_s,
         initial_hub_angle_rad=theta0,
-        gauge_gain=gain_init,
     )
     fit_pct, val_pct, white = {}, {}, {}
     for c, meas, sim_c in (
@@ -501,7 +495,7 @@ def fit_record(
         n_validation=data.n_samples - n_fit,
         simulated=full,
         initial_simulated=init_sim,
-        fixed=fixed_report,
+        fixed=fixed,
         at_bounds=at_bounds,
         autocorrelation_time=tau,
         message=str(sol.message),

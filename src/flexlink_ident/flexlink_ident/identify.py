@@ -182,8 +182,8 @@ def identify(
         progress=progress,
     )
     # "initial" is the preset's value (what the report compares with), not the FRF-based start
-    base = set_values(params, {n: v for n, v in held.items() if n != "gauge_gain"})
-    result.initial.update({n: get_value(base, n) for n in result.free if n != "gauge_gain"})
+    base = set_values(params, held)
+    result.initial.update({n: get_value(base, n) for n in result.free})
     return Identification(data, params, choice, frf, picks, decay, notes, result)
 
 
@@ -209,14 +209,8 @@ def write_outputs(ident: Identification, out_dir: str | Path) -> dict[str, Any]:
     yaml_path.write_text(text, encoding="utf-8")
     load_preset(yaml_path)  # the file must be a valid preset
     report = ident.report(yaml_path)
-    gain = res.values.get("gauge_gain", res.fixed.get("gauge_gain", 1.0))
     model = model_frf(
-        res.params,
-        ident.choice,
-        ident.data.input_kind,
-        ident.data.dt_s,
-        ident.frf.frequency_hz,
-        gauge_gain=gain,
+        res.params, ident.choice, ident.data.input_kind, ident.data.dt_s, ident.frf.frequency_hz
     )
     unit = "A" if ident.data.input_kind == "current" else "V"
     plots = [

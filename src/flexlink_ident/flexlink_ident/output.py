@@ -43,6 +43,8 @@ _SECTIONS = (
 
 
 def _fmt(value: Any) -> str:
+    if value is None:  # an optional field left empty (damping.mode2_zeta)
+        return "null"
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -79,13 +81,6 @@ def preset_yaml(
         "tip deflection)",
         "# SI units in every key name; every other value is the start preset's.",
     ]
-    if "gauge_gain" in result.free:
-        lines.append(
-            f"# strain-gauge channel gain {result.values['gauge_gain']:.6g} +- "
-            f"{result.stderr['gauge_gain']:.2g}: a calibration factor of the recorded deflection "
-            "(flexlink_sim's bridge gain cancels in its own eq. 3.41 calibration), not a preset "
-            "value"
-        )
     lines += [f"name: {name}", f"description: {description}", ""]
     for section in _SECTIONS:
         lines.append(f"{section}:")
@@ -106,8 +101,6 @@ def model_frf(
     drive: str,
     dt_s: float,
     frequency_hz: NDArray[np.float64],
-    *,
-    gauge_gain: float = 1.0,
 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """Frequency response ``row (z I - Phi)^-1 Gamma`` at ``z = exp(j 2 pi f dt)``.
 
@@ -117,7 +110,7 @@ def model_frf(
     plant = Plant(params, model_config(choice, drive), dt_s=dt_s, batch=1, hard_stops=False)
     disc = discretize(plant.model, dt_s)
     rows = plant.reading_rows  # encoder angle, eq. 3.41 deflection (linear part of sense)
-    hub_row, defl_row = rows[:, 0], rows[:, 1] * gauge_gain
+    hub_row, defl_row = rows[:, 0], rows[:, 1]
     n = plant.n_states
     eye = np.eye(n)
     hub = np.empty(frequency_hz.size, dtype=np.complex128)

@@ -14,8 +14,14 @@ Parameters (name, unit, preset field):
   as ``link.root_compliance_rad_nm`` (flexlink_sim's calibration parameter, the geometry stays)
   when it is at most the beam's own ``3 EI / L``, else as ``link.youngs_modulus_pa`` (EI scale,
   compliance 0): a series spring can only soften the link.
-* ``zeta1``: modal damping ratio of the flexible modes, ``damping.modal_zeta`` (AMM; in this
-  flexlink_sim one ratio holds for every flexible mode, so ``zeta2`` is not available).
+* ``zeta1``: modal damping ratio of the first flexible mode, ``damping.modal_zeta`` (AMM and
+  FEM alike). While the preset has no ``damping.mode2_zeta`` (and ``zeta2`` is not fitted) it
+  is the ratio of every flexible mode, as in a preset with one ratio.
+* ``zeta2``: modal damping ratio of the second flexible mode and every higher one,
+  ``damping.mode2_zeta`` (its start: the preset's ``mode2_zeta``, or ``modal_zeta`` when the
+  preset has none). Not fitted unless named in ``--free``: the second mode lies at 171 Hz
+  (link 1), 101 Hz (link 2), 58 Hz (quanser_stage2), above what most records excite; a
+  record that does not excite it leaves ``zeta2`` unconstrained, and the report says so.
 * ``hub_viscous`` [N m s/rad]: viscous hub friction, ``hub.viscous_friction_nm_s_rad``.
 * ``torque_gain`` [N m/A]: motor torque constant times the drive efficiency (where the preset
   has ``motor.gear_efficiency``; the product is what a record determines), written as
@@ -24,9 +30,10 @@ Parameters (name, unit, preset field):
   stick/slip rule), offered when the installed flexlink_sim has that field; not fitted unless
   named in ``--free`` (a preset with it is simulated tick by tick, ~10x slower).
 * ``gauge_gain`` [1]: measurement scale of the strain-gauge channel, measured deflection =
-  ``gauge_gain`` x the eq. 3.41 deflection of the model's root strain. In flexlink_sim the
-  bridge's gain cancels in its own calibration, so this number is a calibration correction of
-  the recorded deflection, reported but not written into the preset.
+  ``gauge_gain`` x the eq. 3.41 deflection of the model's root strain, written as
+  ``strain_gauge.measurement_gain`` (the bridge's actual sensitivity over the nominal one the
+  calibration divides by; the plant's sensor model puts it into the bridge voltage, so a run
+  with the identified preset reads the deflection the fit matched).
 """
 
 from __future__ import annotations
@@ -102,6 +109,11 @@ def _put_stiffness(p: PlantParams, k: float) -> PlantParams:
     return _replace(p, "link", youngs_modulus_pa=E)
 
 
+def _zeta2(p: PlantParams) -> float:
+    z = p.damping.mode2_zeta
+    return float(p.damping.modal_zeta if z is None else z)
+
+
 PARAMETERS: dict[str, FreeParameter] = {
     "stiffness": FreeParameter(
         "stiffness",
@@ -116,10 +128,23 @@ PARAMETERS: dict[str, FreeParameter] = {
     "zeta1": FreeParameter(
         "zeta1",
         "1",
-        "modal damping ratio of the flexible modes (damping.modal_zeta)",
+        "modal damping ratio of flexible mode 1 (damping.modal_zeta; every mode while the "
+        "preset has no mode2_zeta)",
         "damping.modal_zeta",
         lambda p: p.damping.modal_zeta,
         lambda p, v: _replace(p, "damping", modal_zeta=v),
+        low=0.01,
+        high=25.0,
+        scale=0.02,
+        absolute_high=0.9,
+    ),
+    "zeta2": FreeParameter(
+        "zeta2",
+        "1",
+        "modal damping ratio of flexible mode 2 and higher (damping.mode2_zeta)",
+        "damping.mode2_zeta",
+        _zeta2,
+        lambda p, v: _replace(p, "damping", mode2_zeta=v),
         low=0.01,
         high=25.0,
         scale=0.02,
@@ -150,10 +175,11 @@ PARAMETERS: dict[str, FreeParameter] = {
     "gauge_gain": FreeParameter(
         "gauge_gain",
         "1",
-        "strain-gauge channel gain: measured deflection / model's eq. 3.41 deflection",
-        None,
-        lambda p: 1.0,
-        lambda p, v: p,
+        "strain-gauge channel gain: measured deflection / model's eq. 3.41 deflection "
+        "(strain_gauge.measurement_gain)",
+        "strain_gauge.measurement_gain",
+        lambda p: p.strain_gauge.measurement_gain,
+        lambda p, v: _replace(p, "strain_gauge", measurement_gain=v),
         low=0.2,
         high=5.0,
     ),
@@ -190,14 +216,13 @@ if "gear_efficiency" in _MOTOR_FIELDS:  # the product K_t x eta is what a record
     )
 
 #: Parameters the issue asks for that this flexlink_sim cannot represent, with why.
-NOT_AVAILABLE: dict[str, str] = {
-    "zeta2": "flexlink_sim has one modal damping ratio for every flexible mode (zeta1)",
-}
+NOT_AVAILABLE: dict[str, str] = {}
 if "hub_coulomb" not in PARAMETERS:
     NOT_AVAILABLE["hub_coulomb"] = "flexlink_sim's plant has no Coulomb hub friction"
 
 #: Fitted unless ``--free`` says otherwise. ``hub_coulomb`` is opt-in: the plant's stick/slip
-#: rule makes every simulation tick by tick (~10x slower than the linear block evaluation).
+#: rule makes every simulation tick by tick (~10x slower than the linear block evaluation);
+#: ``zeta2`` is opt-in: the second mode is above the band of most records (module docstring).
 DEFAULT_FREE: tuple[str, ...] = ("stiffness", "zeta1", "hub_viscous", "torque_gain", "gauge_gain")
 
 

@@ -135,7 +135,6 @@ def simulate_record(
     dt_s: float,
     *,
     initial_hub_angle_rad: float = 0.0,
-    gauge_gain: float = 1.0,
 ) -> SimulatedOutputs:
     """Step the plant through ``input_`` (held over each period) and return its outputs.
 
@@ -153,8 +152,6 @@ def simulate_record(
         Sample period [s].
     initial_hub_angle_rad : float
         Start at rest, undeflected, at this angle [rad] (clipped into the limits).
-    gauge_gain : float
-        Scale of the deflection channel (see :mod:`flexlink_ident.parameters`).
 
     Returns
     -------
@@ -174,4 +171,4 @@ def simulate_record(
     if enc.quantization == "floor":  # the counter's mean reading is half a count low
         theta = theta - 0.5 * enc.resolution_rad
     y = readings[:, 1]
-    return SimulatedOutputs(hub_angle_rad=np.asarray(theta), tip_deflection_m=gauge_gain * y)
+    return SimulatedOutputs(hub_angle_rad=np.asarray(theta), tip_deflection_m=np.asarray(y))

@@ -35,8 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_names,
         default=None,
         metavar="NAME,...",
-        help="parameters to fit (default: stiffness,zeta1,hub_viscous,[hub_coulomb,]"
-        "torque_gain,gauge_gain; docs/identification.md)",
+        help="parameters to fit (default: stiffness,zeta1,hub_viscous,torque_gain,gauge_gain; "
+        "also zeta2 (mode 2 and higher) and hub_coulomb; docs/identification.md)",
     )
     parser.add_argument(
         "--fixed",

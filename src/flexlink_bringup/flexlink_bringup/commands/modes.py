@@ -48,8 +48,8 @@ def modes_report(
     the root spring) [N m/rad], ``hub_viscous_friction`` [N m s/rad], ``hub_coulomb_friction``
     [N m], ``modal_zeta`` (mode 1; every mode without ``damping.mode2_zeta``), ``mode2_zeta``
     (the ratio used for modes 2 and higher: the preset's ``damping.mode2_zeta``, or
-    ``modal_zeta`` when it has none), ``gear_ratio``, ``gear_efficiency``, ``encoder_counts_per_rev`` (per
-    hub revolution) and ``encoder_resolution`` [rad].
+    ``modal_zeta`` when it has none), ``gear_ratio``, ``gear_efficiency``,
+    ``encoder_counts_per_rev`` (per hub revolution) and ``encoder_resolution`` [rad].
     """
     params = load_preset(preset)
     try:
