@@ -225,8 +225,8 @@ def simulate_episode(
     record_x = len(enc_angle) > 0
     rec_v, rec_d, rec_c = len(volts) > 0, len(drive) > 0, len(counts) > 0
     rec_u, rec_sat, rec_y = len(command) > 0, len(saturated) > 0, len(sg_defl) > 0
-    sense = plant._sense_arrays  # unchecked cores: inputs validated above
-    step = plant.step if B == 1 else plant._step_batch
+    sense = plant.sense_arrays  # unchecked cores: inputs validated above
+    step = plant.step if B == 1 else plant.step_batch
     truth_out = plant.truth_outputs
     ctrl = controller.step_readings
     amp = amplifier.drive_of

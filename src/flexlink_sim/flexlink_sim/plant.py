@@ -412,16 +412,19 @@ class Plant:
         d = self._drive_array(drive)
         if not np.isfinite(d).all():
             raise PlantError(f"drive must be finite, got {d}")
-        return self._step_batch(x, d, xr)
+        return self.step_batch(x, d, xr)
 
-    def _step_batch(self, x: FloatArray, d: FloatArray, xr: FloatArray | None = None) -> FloatArray:
-        """Unchecked batch step: ``x`` (B, n) and a finite drive ``d`` (B,).
+    def step_batch(self, x: FloatArray, d: FloatArray, xr: FloatArray | None = None) -> FloatArray:
+        """:meth:`step` without its checks: ``x`` (B, n_states) and a finite drive ``d`` (B,).
 
-        Used for B > 1, and for B = 1 when the preset has Coulomb friction (one implementation
-        of the stick/slip rule for every batch size).
+        Public for callers that validate their inputs once for a whole episode (the episode loop
+        of :func:`flexlink_control.episode.simulate_episode`): ``x`` must be an ndarray of shape
+        (B, n_states) and ``d`` a finite float array of shape (B,), in the units of
+        ``config.drive``; nothing is checked here. Returns the states at t_k+1 (a new array).
 
-        ``xr`` is ``x @ self._W`` when the caller has it. The one implementation behind
-        :meth:`step` for B > 1 and the episode loop of ``flexlink_control.episode``.
+        The one implementation behind :meth:`step` for B > 1, and for B = 1 when the preset has
+        Coulomb friction (one implementation of the stick/slip rule for every batch size).
+        ``xr`` is ``x @ self._W`` when the caller has it (internal to :meth:`step`).
         """
         n = self.n_states
         if xr is None:
@@ -491,7 +494,7 @@ class Plant:
         -------
         SensorReadings
         """
-        counts, angle, sampled, defl = self._sense_arrays(x)
+        counts, angle, sampled, defl = self.sense_arrays(x)
         return SensorReadings(
             encoder_counts=counts,
             encoder_angle_rad=angle,
@@ -499,10 +502,17 @@ class Plant:
             tip_deflection_m=defl,
         )
 
-    def _sense_arrays(
+    def sense_arrays(
         self, x: FloatArray
     ) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
-        """Unchecked core of :meth:`sense`: (counts, encoder angle, sampled volts, deflection)."""
+        """:meth:`sense` as plain arrays, without its wrapping: the unchecked core.
+
+        Public for callers that validate ``x`` once for a whole episode (the episode loop of
+        :func:`flexlink_control.episode.simulate_episode`): ``x`` must be an ndarray of shape
+        (B, n_states). Draws this tick's noise like :meth:`sense`. Returns (encoder counts
+        (B,) int64, encoder angle [rad], sampled bridge voltage [V], calibrated tip deflection
+        y(L) [m] of eq. 3.41), each of shape (B,).
+        """
         # the sensors module's functions (encoder_counts, adc_quantize, strain_from_bridge,
         # deflection_from_strain) with their constants computed once in __init__
         res, floor, lsb, half, vps, k_defl = self._sense_consts
@@ -518,7 +528,7 @@ class Plant:
     def sense_one(self, x: FloatArray) -> tuple[int, float, float, float, float]:
         """:meth:`sense` for one arm (B = 1) on Python floats: the plant node's hot path.
 
-        The same IEEE operations in the same order as :meth:`_sense_arrays` (bit-identical,
+        The same IEEE operations in the same order as :meth:`sense_arrays` (bit-identical,
         signed zeros included) and the same noise draw, without the per-call cost of numpy on
         1-element arrays. A non-finite state takes the array path.
 
@@ -536,7 +546,7 @@ class Plant:
         res, floor, lsb, half, vps, k_defl = self._sense_consts
         theta, volts = (x @ self._sense_cols)[0].tolist()
         if not (math.isfinite(theta) and math.isfinite(volts)):
-            counts_a, angle_a, sampled_a, defl_a = self._sense_arrays(x)
+            counts_a, angle_a, sampled_a, defl_a = self.sense_arrays(x)
             return int(counts_a[0]), float(angle_a[0]), float(sampled_a[0]), float(defl_a[0]), theta
         ratio = theta / res
         counts = math.floor(ratio) if floor else round(ratio)  # np.rint: half to even, as round

@@ -199,7 +199,7 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
             )
             thermal[ln] = state[r, 4]
         for j in range(n_ticks):
-            # --- sensors (Plant._sense_arrays): theta, volts = x @ sense_cols ---
+            # --- sensors (Plant.sense_arrays): theta, volts = x @ sense_cols ---
             for ln in range(LANES):
                 th[ln] = 0.0
                 vo[ln] = 0.0
@@ -298,7 +298,7 @@ def _kernel(  # noqa: PLR0917 (one compiled loop: plain arrays in)
                 slot += 1
                 if slot == k_lag:
                     slot = 0
-            # --- plant step (Plant._step_batch): x @ W = [Phi x | emf current | theta(Phi x)]
+            # --- plant step (Plant.step_batch): x @ W = [Phi x | emf current | theta(Phi x)]
             for i in range(ncol):
                 for ln in range(LANES):
                     xn[i, ln] = 0.0
