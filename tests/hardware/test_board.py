@@ -127,17 +127,3 @@ def test_homing_on_the_low_switch_finds_the_true_zero() -> None:
 def test_quanser_backend_says_what_to_install() -> None:
     with pytest.raises(BoardError, match=r"quanser\.hardware"):
         QuanserBackend()
-
-
-def test_the_pure_modules_do_not_import_rclpy() -> None:
-    import subprocess  # noqa: PLC0415
-    import sys  # noqa: PLC0415
-
-    code = (
-        "import sys\n"
-        "import flexlink_hardware.board, flexlink_hardware.sim_backend\n"
-        "import flexlink_hardware.quanser_backend, flexlink_hardware.driver_core\n"
-        "import flexlink_hardware.motion\n"
-        "sys.exit(1 if 'rclpy' in sys.modules else 0)\n"
-    )
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

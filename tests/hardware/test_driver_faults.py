@@ -9,13 +9,9 @@ reading before the fault and none after.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
-
 from flexlink_record.reader import BagReader
 from lifecycle_msgs.srv import GetState
 from plant_harness import PlantProcess, Probe

@@ -4,16 +4,12 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from ament_index_python.packages import get_package_prefix
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
-
 from plant_harness import PlantProcess, Probe, param_args
 
 pytestmark = pytest.mark.graph

@@ -52,8 +52,12 @@ def test_every_node_exits_within_2_s_of_a_signal_during_an_episode(
         # An endless episode (duration 0): the plant is inside its tick loop when signalled.
         run = graph.client._run.call_async(RunEpisode.Request(duration_s=0.0))
         ticks: list[int] = []
+
+        def on_encoder(m: EncoderReading) -> None:
+            ticks.append(m.tick)
+
         graph.node("shutdown_probe").create_subscription(
-            EncoderReading, "encoder", lambda m: ticks.append(m.tick), PROBE_QOS
+            EncoderReading, "encoder", on_encoder, PROBE_QOS
         )
         graph.spin_until(lambda: len(ticks) > 200, 30.0, "the episode to run")
         assert not run.done()

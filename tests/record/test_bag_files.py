@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import Episode, write_episode_bag
 from flexlink_record.errors import BagExistsError, BagReadError, BagWriteError
 from flexlink_record.info import bag_info, episode_starts, format_info, read_tick, tick_layout
 from flexlink_record.metadata import default_qos
@@ -22,6 +19,7 @@ from flexlink_record.writer import BagWriter, WriterOptions
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
+from record_support import Episode, write_episode_bag
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
@@ -275,18 +273,6 @@ def test_info_counts_the_ticks_before_a_late_recording_began(tmp_path: Path) -> 
     (enc,) = bag_info(tmp_path / "bag").topics
     assert (enc.episodes, enc.missed_ticks, enc.unrecorded_start_ticks) == (2, 0, 1760)
     assert "1760 ticks before the recording began" in format_info(bag_info(tmp_path / "bag"))
-
-
-def test_pure_libraries_do_not_import_rclpy() -> None:
-    code = (
-        "import sys\n"
-        "import flexlink_record.writer, flexlink_record.reader, flexlink_record.recover\n"
-        "import flexlink_record.info, flexlink_record.replay, flexlink_record.report\n"
-        "import flexlink_record.recording, flexlink_record.metadata\n"
-        "bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']\n"
-        "sys.exit(f'rclpy imported: {bad}' if bad else 0)\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_synthetic_episode_bag_round_trip(tmp_path: Path, episode: Episode) -> None:

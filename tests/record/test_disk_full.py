@@ -22,11 +22,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import executable
 from flexlink_record.errors import BagReadError, BagWriteError
 from flexlink_record.info import bag_info
 from flexlink_record.recover import recover_bag
 from flexlink_record.writer import BagWriter, WriterOptions
+from record_support import executable
 
 GA_GAINS = Path(__file__).resolve().parents[2] / "config" / "gains" / "thesis_ga.yaml"
 

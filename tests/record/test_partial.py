@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import Episode, write_episode_bag
 from flexlink_record.errors import BagReadError
 from flexlink_record.info import bag_info, format_info, partial_note
 from flexlink_record.reader import BagReader
 from flexlink_record.recover import recover_bag
 from flexlink_record.report import format_reports, report_bag
+from record_support import Episode, write_episode_bag
 
 
 def _cut_and_recover(tmp_path: Path, bag: Path, fraction: float) -> Path:

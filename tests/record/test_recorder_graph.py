@@ -15,7 +15,6 @@ from typing import Any
 
 import pytest
 import yaml
-from conftest import NS, spin_until
 from flexlink_record.info import LOST_METADATA_NAME, bag_info, format_info, read_tick
 from flexlink_record.reader import BagReader
 from flexlink_record.recorder_node import LOST_WARNING_PERIOD_S, RecorderNode
@@ -26,6 +25,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from record_support import NS, spin_until
 from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 

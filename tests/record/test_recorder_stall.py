@@ -27,8 +27,8 @@ from typing import Any
 
 import psutil
 import pytest
-from conftest import lockstep_up_graph
 from flexlink_record.info import TopicStats, bag_info
+from record_support import lockstep_up_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 

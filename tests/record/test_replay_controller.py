@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import NS, executable, make_episode, spin_until, write_episode_bag
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from record_support import NS, executable, make_episode, spin_until, write_episode_bag
 
 from flexlink_msgs.msg import MotorCommand
 

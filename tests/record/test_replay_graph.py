@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import NS, executable, spin_until
 from flexlink_record.metadata import default_qos
 from flexlink_record.reader import BagReader
 from flexlink_record.replay import ReplaySchedule, replay_policy
@@ -20,6 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from record_support import NS, executable, spin_until
 from rosgraph_msgs.msg import Clock
 
 from flexlink_msgs.msg import EncoderReading, Setpoint

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import Episode, make_episode, write_episode_bag
 from flexlink_bringup.cli import main as cli_main
 from flexlink_record.errors import ReportError
 from flexlink_record.report import BagReport, load_episode, report_bag, write_report
 from flexlink_record.writer import BagWriter
 from flexlink_tuning.fitness import mise_fitness
 from flexlink_tuning.metrics import step_metrics
+from record_support import Episode, make_episode, write_episode_bag
 
 
 def test_report_metrics_equal_those_of_the_source_record(tmp_path: Path, episode: Episode) -> None:

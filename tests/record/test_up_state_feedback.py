@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import lockstep_up_graph
 from flexlink_bringup.commands.analyze import controller_parameters
 from flexlink_bringup.graph import config_path, params_for
 from flexlink_control.episode import simulate_episode
@@ -24,6 +23,7 @@ from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
+from record_support import lockstep_up_graph
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 

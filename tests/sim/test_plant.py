@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -162,6 +163,11 @@ def test_amm_and_fem_give_the_flexible_modes_the_same_damping(preset: str, eleme
         np.testing.assert_allclose(z_fem, p.damping.modal_zeta, rtol=1e-9)
 
 
+def _step_with(plant: Plant, drive: float, x: np.ndarray) -> np.ndarray:
+    """One plant step from ``x`` under the constant ``drive`` (a function of x for fd_jacobian)."""
+    return plant.step(x, np.array([drive]))
+
+
 def _step_rounding_bound(
     plant: Plant, x_a: np.ndarray, x_b: np.ndarray, drives: np.ndarray
 ) -> np.ndarray:
@@ -192,7 +198,7 @@ def _step_rounding_bound(
     ) + U * (6.0 * nxt + 4.0 * d_max * gam)
     scale = np.abs(x_a).max(axis=0) + 1e-12
     jacobians = [
-        fd_jacobian(lambda x, d=d: plant.step(x, np.array([d])), x_a[k][None, :], scale)
+        fd_jacobian(functools.partial(_step_with, plant, d), x_a[k][None, :], scale)
         for k, d in enumerate(drives)
     ]
     return propagated_bound(local, jacobians)

@@ -79,7 +79,7 @@ async def watch(port: int, ready: threading.Event, done: threading.Event) -> Fox
         await client.send({
             "op": "subscribe",
             "subscriptions": [
-                {"id": i, "channelId": client.channel_of(t)["id"]}
+                {"id": i, "channelId": client.channel_id(t)}
                 for i, t in enumerate(topics)
             ],
         })  # fmt: skip

@@ -78,7 +78,7 @@ async def _episode(port: int, plant: FakePlant) -> tuple[FoxgloveClient, dict[in
             {
                 "op": "subscribe",
                 "subscriptions": [
-                    {"id": i, "channelId": client.channel_of(t)["id"]} for i, t in subs.items()
+                    {"id": i, "channelId": client.channel_id(t)} for i, t in subs.items()
                 ],
             }
         )

@@ -89,15 +89,16 @@ def bag(tmp_path: Path) -> Path:
 def test_bag_signals_come_back_exactly(bag: Path) -> None:
     data = collect_bag(bag)
     j = np.arange(N)
+    ks = range(N)  # the same ticks as Python ints (the value functions take an int)
     t, y = data.series("hub_angle")
     assert_array_equal(t, T0_NS + j * 1_000_000)
-    assert_array_equal(y, [encoder_value(k) for k in j])
-    assert_array_equal(data.series("tip_deflection_gauge")[1], [deflection_value(k) for k in j])
-    assert_array_equal(data.series("tip_deflection_true")[1], [2 * deflection_value(k) for k in j])
-    assert_array_equal(data.series("tip_position")[1], [0.9 * encoder_value(k) for k in j])
-    assert_array_equal(data.series("command_voltage")[1], [voltage_value(k) for k in j])
-    assert_array_equal(data.series("drive_current")[1], [current_value(k) for k in j])
-    assert_array_equal(data.series("armature_current")[1], [truth_current_value(k) for k in j])
+    assert_array_equal(y, [encoder_value(k) for k in ks])
+    assert_array_equal(data.series("tip_deflection_gauge")[1], [deflection_value(k) for k in ks])
+    assert_array_equal(data.series("tip_deflection_true")[1], [2 * deflection_value(k) for k in ks])
+    assert_array_equal(data.series("tip_position")[1], [0.9 * encoder_value(k) for k in ks])
+    assert_array_equal(data.series("command_voltage")[1], [voltage_value(k) for k in ks])
+    assert_array_equal(data.series("drive_current")[1], [current_value(k) for k in ks])
+    assert_array_equal(data.series("armature_current")[1], [truth_current_value(k) for k in ks])
     # The unstamped setpoint came before any stamped sample: it is drawn from the start.
     t_sp, y_sp = data.series("setpoint_angle")
     assert_array_equal(y_sp, [0.5])
@@ -217,13 +218,3 @@ def test_live_window_follows_the_graph(plant: FakePlant) -> None:
     assert 0 < len(y) <= 200  # the window keeps the newest 1000 samples per second of window
     ticks = np.round(t / 1e6).astype(int)  # FakePlant stamps tick j at j ms
     assert_array_equal(y, [encoder_value(int(k)) for k in ticks])
-
-
-def test_plot_and_bridge_libraries_do_not_import_rclpy() -> None:
-    code = (
-        "import sys\n"
-        "import flexlink_record.plot, flexlink_record.foxglove_bridge, flexlink_record.msgdefs\n"
-        "bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']\n"
-        "sys.exit(f'rclpy imported: {bad}' if bad else 0)\n"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)

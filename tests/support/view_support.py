@@ -17,6 +17,7 @@ from ament_index_python.packages import get_package_prefix
 from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from rclpy.context import Context
 from rclpy.node import Node
+from websockets.typing import Subprotocol
 
 from flexlink_msgs.msg import (
     EncoderReading,
@@ -29,7 +30,7 @@ from flexlink_msgs.msg import (
 
 #: Subprotocols a Foxglove client offers: the SDK server speaks the first (the renamed protocol,
 #: same framing as the second, which the original ws-protocol spec names).
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
 OP_MESSAGE_DATA = 0x01
 
 
@@ -101,6 +102,13 @@ class FoxgloveClient:
 
     def channel_of(self, topic: str) -> dict[str, Any] | None:
         return next((c for c in self.channels.values() if c["topic"] == topic), None)
+
+    def channel_id(self, topic: str) -> int:
+        """The id of the channel the bridge advertised for ``topic`` (KeyError if none)."""
+        channel = self.channel_of(topic)
+        if channel is None:
+            raise KeyError(f"the bridge advertised no channel for {topic}")
+        return int(channel["id"])
 
     async def send(self, op: dict[str, Any]) -> None:
         await self.ws.send(json.dumps(op))
