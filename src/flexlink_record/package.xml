@@ -12,10 +12,10 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>flexlink_msgs</exec_depend>
   <exec_depend>flexlink_sim</exec_depend>
+  <exec_depend>flexlink_control</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>flexlink_tuning</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

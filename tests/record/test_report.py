@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flexlink_bringup.cli import main as cli_main
+from flexlink_control.fitness import mise_fitness
+from flexlink_control.metrics import step_metrics
 from flexlink_record.errors import ReportError
 from flexlink_record.report import BagReport, load_episode, report_bag, write_report
 from flexlink_record.writer import BagWriter
-from flexlink_tuning.fitness import mise_fitness
-from flexlink_tuning.metrics import step_metrics
 from record_support import Episode, make_episode, write_episode_bag
 
 
@@ -58,15 +58,16 @@ def test_report_needs_the_measured_topics(tmp_path: Path) -> None:
         write_report([], tmp_path / "out")
 
 
-def test_report_reads_l_from_run_metadata_without_setpoint(
-    tmp_path: Path, episode: Episode
-) -> None:
+def test_report_without_setpoint_needs_theta_d_and_l(tmp_path: Path, episode: Episode) -> None:
+    # L and theta_d come from the recorded setpoint or the caller, never from the run metadata
+    # (the synthetic bag's run metadata has a preset.link.length_m: it is not read)
     write_episode_bag(tmp_path / "ep", episode, setpoint=False)
     with pytest.raises(ReportError, match="no theta_d_rad given"):
         load_episode(tmp_path / "ep")
-    s = load_episode(tmp_path / "ep", theta_d_rad=0.4)
-    assert s.theta_d_rad == 0.4
-    assert s.link_length_m == 0.22  # preset.link.length_m of the run metadata
+    with pytest.raises(ReportError, match="link length unknown"):
+        load_episode(tmp_path / "ep", theta_d_rad=0.4)
+    s = load_episode(tmp_path / "ep", theta_d_rad=0.4, link_length_m=0.3)
+    assert (s.theta_d_rad, s.link_length_m) == (0.4, 0.3)
     with pytest.raises(ReportError, match="episode=3"):
         load_episode(tmp_path / "ep", episode=3)
 

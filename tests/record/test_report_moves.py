@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flexlink_bringup.cli import main as cli_main
+from flexlink_control.fitness import mise_fitness
+from flexlink_control.metrics import step_metrics
 from flexlink_record.report import report_moves, write_report
 from flexlink_record.writer import BagWriter
-from flexlink_tuning.fitness import mise_fitness
-from flexlink_tuning.metrics import step_metrics
 from rclpy.serialization import serialize_message
 
 from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 from flexlink_bringup.graph import config_path, params_for
 from flexlink_control.episode import simulate_episode
+from flexlink_control.fitness import mise_fitness
+from flexlink_control.metrics import step_metrics
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_record.info import bag_info
 from flexlink_record.reader import BagReader
@@ -20,8 +22,6 @@ from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
-from flexlink_tuning.fitness import mise_fitness
-from flexlink_tuning.metrics import step_metrics
 from record_support import lockstep_up_graph, spin_until
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore

@@ -8,8 +8,7 @@ Everything comes from what was *measured* and recorded (read only through
 - tip position ``p(L, t) = L * theta + y`` [m] (thesis eq. 3.1 at x = L), joined on ``tick``;
 - time [s]: the encoder's ``header.stamp`` relative to the episode's first reading;
 - ``theta_d`` [rad]: the last ``flexlink_msgs/Setpoint`` recorded before the episode ended;
-- ``L`` [m]: ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``, else the run metadata
-  (``link_length_m``, ``preset.link.length_m`` or ``link.length_m``), else the caller's value.
+- ``L`` [m]: ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``, else the caller's value.
 
 An episode is a run of ticks (see :func:`flexlink_record.info.episode_starts`: a reset sets the
 tick back to 0; resent readings are duplicates, the first copy counts); a bag holding several
@@ -20,9 +19,9 @@ A continuous run (docs/use-like-a-robot.md) is one long episode with several *mo
 which lasts until the next one (or the end); :func:`report_moves` gives one Table 4.1 row per
 move, its time axis and initial value from the move's first reading (a setpoint within one
 encoder count of the hub angle, like the controller's hold at start-up, is no move). The metrics are
-:func:`flexlink_tuning.metrics.step_metrics` (rise 10-90 %, settling 2 %, peak time, overshoot,
+:func:`flexlink_control.metrics.step_metrics` (rise 10-90 %, settling 2 %, peak time, overshoot,
 steady-state error) of the tip position towards ``L * theta_d`` (Table 4.1) and of the hub angle
-towards ``theta_d``; the fitness is :func:`flexlink_tuning.fitness.mise_fitness` (eq. 4.2).
+towards ``theta_d``; the fitness is :func:`flexlink_control.fitness.mise_fitness` (eq. 4.2).
 Pure library; plots with matplotlib's Agg backend.
 """
 
@@ -36,8 +35,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flexlink_tuning.fitness import mise_fitness
-from flexlink_tuning.metrics import StepMetrics, step_metrics
+from flexlink_control.fitness import mise_fitness
+from flexlink_control.metrics import StepMetrics, step_metrics
 from numpy.typing import NDArray
 
 from flexlink_record.errors import ReportError
@@ -201,20 +200,6 @@ def _episodes(ticks: NDArray[np.int64]) -> list[slice]:
     return [slice(a, b) for a, b in pairwise(cuts)]
 
 
-def _link_length(run: dict[str, Any]) -> float | None:
-    candidates: list[Any] = [run.get("link_length_m")]
-    for key in ("preset", "model"):
-        sub = run.get(key)
-        if isinstance(sub, dict) and isinstance(sub.get("link"), dict):
-            candidates.append(sub["link"].get("length_m"))
-    if isinstance(run.get("link"), dict):
-        candidates.append(run["link"].get("length_m"))
-    for value in candidates:
-        if isinstance(value, int | float) and not isinstance(value, bool) and value > 0:
-            return float(value)
-    return None
-
-
 def _label(run: dict[str, Any], path: Path) -> str:
     """Legend text: run metadata ``label``, ``method`` or ``scenario``, else the bag's name."""
     for key in ("label", "method"):
@@ -248,7 +233,7 @@ def load_episode(
     episode : int, optional
         Which episode (Python index; default the last).
     link_length_m, theta_d_rad : float, optional
-        Override ``L`` [m] / ``theta_d`` [rad] (otherwise from the setpoint and run metadata).
+        Override ``L`` [m] / ``theta_d`` [rad] (otherwise from the last setpoint).
     label : str, optional
         Legend text.
     encoder_topic, strain_topic, setpoint_topic : str, optional
@@ -333,24 +318,19 @@ def load_episode(
     if theta_d_rad is None:
         if last is not None:
             theta_d_rad = last[1]
-        elif isinstance(run.get("theta_d_rad"), int | float):
-            theta_d_rad = float(run["theta_d_rad"])
         else:
             msg = (
                 f"bag {path}: no {SETPOINT_TYPE} before the episode's end and no theta_d_rad given"
             )
             raise ReportError(msg)
     if link_length_m is None:
-        if last is not None and abs(last[1]) > 1e-12 and last[2] / last[1] > 0:
-            link_length_m = last[2] / last[1]
-        else:
-            link_length_m = _link_length(run)
-        if link_length_m is None:
+        if last is None or not (abs(last[1]) > 1e-12 and last[2] / last[1] > 0):
             msg = (
-                f"bag {path}: link length unknown (no setpoint with hub_angle_rad != 0, no "
-                "link_length_m / preset.link.length_m in the run metadata); give it explicitly"
+                f"bag {path}: link length unknown (no setpoint with hub_angle_rad != 0 before "
+                "the episode's end); give link_length_m explicitly"
             )
             raise ReportError(msg)
+        link_length_m = last[2] / last[1]
     if not (link_length_m > 0 and math.isfinite(link_length_m)):
         raise ReportError(f"link_length_m={link_length_m!r} must be a positive number")
     dropped = int(e_t.size + s_t.size - 2 * common.size)

@@ -5,7 +5,7 @@ Both backends end here: the batch backend with the ``(T, B)`` arrays of an offli
 ``motor_drive`` messages it received (``B = 1``). The same function gives the same number and
 the same reasons for the same samples. A score cannot reward an unstable loop: every rule below
 makes the episode unsafe, scored ``F(0..t_k) + penalty * (1 + (T - t_k) / T)``
-(:func:`~flexlink_tuning.fitness.penalized_fitness`), always worse than any safe episode.
+(:func:`~flexlink_control.fitness.penalized_fitness`), always worse than any safe episode.
 
 Unsafe at a tick (the episode is stopped there, ``t_k`` = that tick):
 
@@ -40,12 +40,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from flexlink_control.fitness import penalized_fitness
 from flexlink_sim.amplifier import thermal_state
 from flexlink_sim.params import AmplifierParams, PlantParams, StrainGaugeParams
 from flexlink_sim.sensors import adc_clipped
 from numpy.typing import ArrayLike, NDArray
 
-from flexlink_tuning.fitness import penalized_fitness
 from flexlink_tuning.settings import FitnessSettings
 
 __all__ = [

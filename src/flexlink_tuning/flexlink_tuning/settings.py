@@ -75,7 +75,7 @@ class EpisodeSettings:
 
 @dataclass(frozen=True)
 class FitnessSettings:
-    """Eq. 4.2 weights and the unsafe-episode rule (see :mod:`flexlink_tuning.fitness`).
+    """Eq. 4.2 weights and the unsafe-episode rule (see :mod:`flexlink_control.fitness`).
 
     Attributes
     ----------

@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episode", type=int, default=-1,
                         help="which episode of each bag (default: the last)")  # fmt: skip
     parser.add_argument("--link-length", type=float, default=None, metavar="M",
-                        help="override L [m] (default: setpoint / run metadata)")  # fmt: skip
+                        help="override L [m] (default: from the recorded setpoint)")  # fmt: skip
     parser.add_argument("--allow-partial", action="store_true",
                         help="accept an episode recorded from after tick 0")  # fmt: skip
     parser.add_argument("--theta-d", type=float, default=None, metavar="RAD",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from flexlink_tuning.metrics import MetricsError, step_metrics
+from flexlink_control.metrics import MetricsError, step_metrics
 from numpy.testing import assert_allclose
 from scipy.optimize import brentq
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from flexlink_tuning.fitness import (
+from flexlink_control.fitness import (
     FitnessError,
     first_unsafe_tick,
     mise_fitness,
