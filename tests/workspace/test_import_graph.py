@@ -167,7 +167,7 @@ def test_the_rule_sees_every_package_and_its_node_layer() -> None:
     assert {"flexlink_sim", "flexlink_control", "flexlink_tuning", "flexlink_record"} <= set(
         PACKAGES
     )
-    for package in PACKAGES:
+    for package in set(PACKAGES) - {"flexlink_ros"}:  # flexlink_ros is all ROS plumbing
         assert pure_modules(package), f"{package}: no pure module found"
     for name in ("flexlink_sim.plant_node", "flexlink_tuning.tuner_node", "flexlink_tuning.graph"):
         assert is_ros_layer(modules()[name])
@@ -285,9 +285,8 @@ def _violations(mod: Module) -> set[str]:
     others = set().union(*(private_names(p) for p in PACKAGES if p != mod.package))
     for node in ast.walk(mod.tree):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            foreign = node.module.split(".")[0] in PACKAGES and not node.module.startswith(
-                mod.package
-            )
+            top = node.module.split(".")[0]
+            foreign = top in PACKAGES and top != mod.package
             for alias in node.names:
                 if foreign and (_is_private(alias.name) or "._" in f".{node.module}"):
                     found.add(f"imports {node.module}.{alias.name}")
