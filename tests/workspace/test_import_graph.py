@@ -74,6 +74,7 @@ PRIVATE_ALLOWED: dict[tuple[str, str], str] = {
             ("uses", "_resend_cache"),
             ("uses", "_header_stamp"),
             ("uses", "_now_ns_for_tick"),
+            ("uses", "_next_episode_start_ns"),  # the reset setpoint stamp in its _on_reset copy
             ("uses", "_on_run"),
         ]
     },
