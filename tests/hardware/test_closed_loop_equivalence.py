@@ -12,15 +12,11 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from flexlink_tuning.metrics import step_metrics
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
-
 from plant_harness import PlantProcess, Probe, Recorded
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
