@@ -178,6 +178,10 @@ for _ in $(seq 120); do
 done
 echo "== hz"
 timeout -s INT 10 ros2 topic hz /flexlink/encoder --window 500 2>&1 | grep 'average rate' || true
+# the plant's own rate: ticks over their stamps (a busy echo may drop messages, not change them)
+timeout -s INT 4 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderReading --csv \
+  > "$WORK/stamps.csv" 2>/dev/null || true
+echo "== stamps: $(wc -l < "$WORK/stamps.csv") readings"
 for attempt in 1 2 3; do
   # re-enable first: on a busy machine a stall may have tripped the 10 ms watchdog
   timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
@@ -241,9 +245,17 @@ def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
     assert result.returncode == 0, out[-4000:]
     rates = [float(m) for m in re.findall(r"average rate: ([0-9.]+)", out)]
     assert rates, out[-4000:]
-    # the readings flow, never faster than 1 kHz; how near 1 kHz is a rate (bench/graph.py):
-    # ros2 topic hz, a Python subscriber, under-counts when it falls behind on a busy machine
+    # ros2 topic hz, a Python subscriber, under-counts when it falls behind on a busy machine:
+    # the readings flow, never faster than 1 kHz by it; the plant's rate is in its stamps
     assert 0.0 < max(rates) < 1200.0, rates
+    rows = [ln.split(",") for ln in (tmp_path / "stamps.csv").read_text().splitlines()]
+    # --csv: stamp sec, nanosec, frame_id, tick, counts, counts_per_rev, angle_rad
+    ticks = [(int(r[3]), int(r[0]) * 1_000_000_000 + int(r[1])) for r in rows if len(r) >= 7]
+    assert len(ticks) >= 2, rows[:5]
+    (t0, s0), (t1, s1) = ticks[0], ticks[-1]
+    assert s1 - s0 > 1e9, ticks[:3]  # more than 1 s of readings
+    plant_hz = (t1 - t0) / ((s1 - s0) * 1e-9)
+    assert 950.0 < plant_hz < 1050.0, (plant_hz, len(ticks))
     angles = [float(m) for m in re.findall(r"angle_rad: (-?[0-9.e-]+)", out)]
     assert angles and abs(angles[-1] - 0.3) <= 0.02 * 0.3, angles
     assert "Goal accepted" in out, out[-4000:]
