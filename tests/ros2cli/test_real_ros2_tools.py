@@ -178,8 +178,9 @@ for _ in $(seq 120); do
 done
 echo "== hz"
 timeout -s INT 10 ros2 topic hz /flexlink/encoder --window 500 2>&1 | grep 'average rate' || true
-# the plant's own rate: ticks over their stamps (a busy echo may drop messages, not change them)
-timeout -s INT 4 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderReading --csv \
+# the plant's own rate: ticks over their stamps (a busy echo may drop messages, not change them;
+# a Python command starts in seconds on a busy machine: 12 s)
+timeout -s INT 12 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderReading --csv \
   > "$WORK/stamps.csv" 2>/dev/null || true
 echo "== stamps: $(wc -l < "$WORK/stamps.csv") readings"
 for attempt in 1 2 3; do
@@ -194,11 +195,17 @@ for attempt in 1 2 3; do
   awk '/angle_rad:/ { d = $2 - 0.3; if (d < 0) d = -d; exit !(d <= 0.006) }' "$WORK/echo.txt" \
     && break
 done
-echo "== action"
-timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
-  > /dev/null
-timeout 60 ros2 action send_goal /flexlink/controller/move_hub flexlink_msgs/action/MoveHub \
-  "{target_angle_rad: 0.5, tolerance_rad: 0.0, timeout_s: 20.0}"
+for attempt in 1 2 3; do
+  # again after a watchdog trip (a stall of a busy machine trips the 10 ms watchdog, which
+  # latches until re-enabled: the hub then stays where it is and the move times out)
+  echo "== action"
+  timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
+    > /dev/null
+  timeout 60 ros2 action send_goal /flexlink/controller/move_hub flexlink_msgs/action/MoveHub \
+    "{target_angle_rad: 0.5, tolerance_rad: 0.0, timeout_s: 20.0}" | tee "$WORK/action.txt" \
+    || true
+  grep -q "settled: true" "$WORK/action.txt" && break
+done
 kill -INT -- -$LAUNCH
 for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
 kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
@@ -256,12 +263,17 @@ def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
     assert s1 - s0 > 1e9, ticks[:3]  # more than 1 s of readings
     plant_hz = (t1 - t0) / ((s1 - s0) * 1e-9)
     assert 950.0 < plant_hz < 1050.0, (plant_hz, len(ticks))
-    angles = [float(m) for m in re.findall(r"angle_rad: (-?[0-9.e-]+)", out)]
+    # the echoed readings' angle_rad (at the start of a line: not the action's
+    # target_angle_rad / final_hub_angle_rad)
+    angles = [float(m) for m in re.findall(r"^angle_rad: (-?[0-9.e-]+)$", out, re.MULTILINE)]
     assert angles and abs(angles[-1] - 0.3) <= 0.02 * 0.3, angles
     assert "Goal accepted" in out, out[-4000:]
     assert "settled: true" in out and "SUCCEEDED" in out, out[-4000:]
-    settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)", out)
+    last = out[out.rindex("settled: true") :]  # the move that settled (after any watchdog trip)
+    settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)", last)
     assert settling is not None and 0.0 < float(settling.group(1)) < 20.0, out[-4000:]
+    final = re.search(r"final_hub_angle_rad: (-?[0-9.e-]+)", last)
+    assert final is not None and abs(float(final.group(1)) - 0.5) <= 0.02 * 0.5, last
 
 
 def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:
