@@ -95,12 +95,17 @@ def test_killing_the_controller_drops_the_drive_to_zero_within_the_watchdog_time
             "the amplifier's motor_drive",
         )
         killed_at: list[float] = []
+        first_check: list[float] = []
         pid = graph.launcher.pids()["controller"]
 
         def kill_after_half_a_second() -> None:
-            if not killed_at and len(drives.items) > 300:
+            # by wall time into the episode (the probe's count of drives lags on a busy machine)
+            now = time.perf_counter()
+            if drives.items and not first_check:
+                first_check.append(now)  # the first drive of the episode is in
+            if not killed_at and first_check and now - first_check[0] > 0.5:
                 os.kill(pid, signal.SIGKILL)
-                killed_at.append(time.perf_counter())
+                killed_at.append(now)
 
         result = graph.client.episode(
             graph.executor, setpoint_rad=0.3, duration_s=1.5, check=kill_after_half_a_second
