@@ -349,7 +349,7 @@ class EpisodeClient(Node):
             raise EpisodeError(f"reset_episode refused: {resp.message}")
         return str(resp.message)
 
-    def set_controller(self, executor: Executor, timeout_s: float = 10.0, **values: float) -> None:
+    def set_controller(self, executor: Executor, timeout_s: float = 30.0, **values: float) -> None:
         """Set controller parameters (``theta_d``, ``kp``, ``kd``, ``kf``) and wait for the answer.
 
         Done before each episode so that tick 0 already uses them: the latched ``setpoint``
