@@ -59,30 +59,48 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
         clean = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
         assert clean.success and episode_faults(clean) == []
 
-        # the other graph's amplifier and controller, on the same topics
+        # The other graph's amplifier and controller, on the same topics. Nobody enables the
+        # other amplifier again after a watchdog trip: its watchdog is long, or one late answer
+        # of the other controller on a loaded machine (10 ms) silences it for the whole test.
         args = ros_args(graph.files)
+        extra = {"amplifier": ("-p", "watchdog_timeout_s:=10.0"), "controller": ()}
         specs = [
             ProcessSpec(
                 f"{name}_b",
                 EXECUTABLES[name][0],
                 EXECUTABLES[name][1],
-                (*args, "-r", f"__node:={name}_b", "-p", "graph_id:=22"),
+                (*args, "-r", f"__node:={name}_b", "-p", "graph_id:=22", *extra[name]),
             )
             for name in ("amplifier", "controller")
         ]
+        client = graph.client
+        listened = ("encoder", "strain_gauge", "setpoint", "motor_voltage")
+        before = {t: client.count_subscribers(client.topic[t]) for t in listened}
         out = (tmp_path / "intruders.log").open("ab")
         intruders = Launcher(specs, stdout=out, stderr=out)
         intruders.start()
-        topic = graph.client.topic["motor_drive"]
-        graph.spin_until(
-            lambda: graph.client.count_publishers(topic) >= 2, 60.0, "the second amplifier"
-        )
-        graph.spin_until(
-            lambda: graph.client.count_publishers(graph.client.topic["motor_voltage"]) >= 2,
-            60.0,
-            "the second controller",
-        )
-        mixed = graph.client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
+        for topic, nodes in (
+            ("motor_drive", "the second amplifier"),
+            ("motor_voltage", "the second controller"),
+        ):
+            graph.spin_until(
+                lambda t=topic: client.count_publishers(client.topic[t]) >= 2, 60.0, nodes
+            )
+        for topic in listened:  # the intruders listen to the graph's readings and commands
+            graph.spin_until(
+                lambda t=topic: client.count_subscribers(client.topic[t]) > before[t],
+                60.0,
+                f"the intruders' subscription to {client.topic[topic]}",
+            )
+        # This graph seeing the intruders is not the plant matching them yet (discovery is
+        # per participant, and slow on a loaded machine): a lockstep episode of 0.5 s can end
+        # before their first drive. The property needs an episode they drove in; take the
+        # first of at most 5 (all of them must be ignored alike).
+        for attempt in range(1, 6):
+            mixed = client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
+            print(f"mixed episode {attempt}: {mixed.stats['other_graph_drives']} foreign drives")
+            if mixed.stats["other_graph_drives"] > 0:
+                break
         assert not intruders.exited(), (tmp_path / "intruders.log").read_text()
     finally:
         if intruders is not None:
