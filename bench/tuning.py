@@ -336,8 +336,11 @@ def speed(
         "target_budget_met_chunked": t_chunked <= 3.0,
         "speedup_chunked_vs_dlsim": t_dlsim * n_ep / t_chunked,
         "target_speedup_vs_dlsim": 10.0,
+        "target_speedup_vs_dlsim_ga": 20.0,
+        "target_speedup_met_ga": t_dlsim * n_ep / t_batch >= 20.0,
+        "target_speedup_chunked_vs_dlsim": 100.0,
         "load_average_1min": os.getloadavg()[0],
-        "target_speedup_met_chunked": t_dlsim * n_ep / t_chunked >= 10.0,
+        "target_speedup_met_chunked": t_dlsim * n_ep / t_chunked >= 100.0,
         "dlsim_budget_is_extrapolated_from_episodes": dlsim_episodes,
         "dlsim_per_episode_s": t_dlsim,
         "dlsim_episodes_measured": dlsim_episodes,
@@ -628,8 +631,6 @@ def main() -> int:
             backend, result["speed"]["dlsim_per_episode_s"], args.numpy_generations
         )
         result["speed"]["kernel_steps_per_s"] = result["kernel"]["kernel_steps_per_s"]
-        result["speed"]["target_speedup_vs_dlsim_ga"] = 20.0
-        result["speed"]["target_speedup_chunked_vs_dlsim"] = 100.0
     if args.cpu:
         result["cpu"] = cpu_speed(backend, min(args.dlsim_episodes, 100))
     if not args.skip_robust:

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from flexlink_control.episode import SCORING_FIELDS
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.model import ModelConfig
@@ -130,3 +131,26 @@ def test_a_bad_chunk_size_is_named(bad: object) -> None:
 def test_a_bad_engine_is_named() -> None:
     with pytest.raises(TuningError, match="engine"):
         BatchBackend(EPISODE, engine="cuda")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("engine", ["kernel", "numpy"])
+def test_pipelined_chunks_score_exactly_as_one_after_the_other(engine: str) -> None:
+    # The chunk k+1 simulation overlaps the scoring of chunk k in a worker thread: the same
+    # operations on the same data in one process, so bitwise equal to the plain loop.
+    backend = BatchBackend(EpisodeSettings(duration_s=0.3), engine=engine)  # type: ignore[arg-type]
+    gains = np.tile(GAINS, (3, 1))
+    plain = np.concatenate(
+        [
+            backend.score(backend.simulate(gains[i : i + 4], fields=SCORING_FIELDS))
+            for i in range(0, gains.shape[0], 4)
+        ]
+    )
+    np.testing.assert_array_equal(backend(gains, chunk_size=4), plain)
+
+
+def test_an_error_in_a_pipelined_chunk_is_raised() -> None:
+    backend = BatchBackend(EpisodeSettings(duration_s=0.05), chunk_size=2)
+    gains = GAINS.copy()
+    gains[3, 1] = np.nan  # the second chunk's simulation refuses it
+    with pytest.raises(TuningError, match="finite"):
+        backend(gains)

@@ -13,11 +13,18 @@ rows; for the whole thesis GA budget handed over at once (5000 episodes) chunks 
 fastest on the kernel (1.66 s of one core's CPU time for 5000 against 1.85 s in chunks of 1000:
 the scorer's (T, chunk) passes stay in cache); with the numpy engine chunks of ~1000 were
 fastest on this machine (docs/performance.md). The fitness does not depend on the chunking.
+
+Chunks are pipelined: while chunk ``k + 1`` is simulated (the kernel releases the GIL), one
+worker thread scores chunk ``k`` (the numpy scorer is single-threaded and took about half of a
+chunk's time). At most one scored chunk waits, so memory stays two chunks' records. The same
+operations run on the same data in the same order as one after the other: the fitness is
+bitwise that of the unpipelined loop (``tests/tuning/test_batch_chunks.py``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Literal
@@ -182,9 +189,17 @@ class BatchBackend:
         c = self.chunk_size if chunk_size is None else chunk_size
         if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
             raise TuningError(f"chunk_size must be an integer >= 1, got {c!r}")
-        return np.concatenate(
-            [
-                self.score(self.simulate(g[i : i + c], fields=SCORING_FIELDS))
-                for i in range(0, g.shape[0], c)
-            ]
-        )
+        starts = range(0, g.shape[0], c)
+        if len(starts) == 1:
+            return self.score(self.simulate(g, fields=SCORING_FIELDS))
+        scored: list[NDArray[np.float64]] = []
+        with ThreadPoolExecutor(1, thread_name_prefix="flexlink-score") as scorer:
+            waiting: Future[NDArray[np.float64]] | None = None
+            for i in starts:
+                record = self.simulate(g[i : i + c], fields=SCORING_FIELDS)
+                if waiting is not None:
+                    scored.append(waiting.result())
+                waiting = scorer.submit(self.score, record)
+            assert waiting is not None
+            scored.append(waiting.result())
+        return np.concatenate(scored)
