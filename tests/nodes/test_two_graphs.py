@@ -16,6 +16,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -83,14 +84,14 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
             ("motor_drive", "the second amplifier"),
             ("motor_voltage", "the second controller"),
         ):
-            graph.spin_until(
-                lambda t=topic: client.count_publishers(client.topic[t]) >= 2, 60.0, nodes
-            )
+            name = client.topic[topic]
+            graph.spin_until(partial(lambda n: client.count_publishers(n) >= 2, name), 60.0, nodes)
         for topic in listened:  # the intruders listen to the graph's readings and commands
+            name, had = client.topic[topic], before[topic]
             graph.spin_until(
-                lambda t=topic: client.count_subscribers(client.topic[t]) > before[t],
+                partial(lambda n, k: client.count_subscribers(n) > k, name, had),
                 60.0,
-                f"the intruders' subscription to {client.topic[topic]}",
+                f"the intruders' subscription to {name}",
             )
         # This graph seeing the intruders is not the plant matching them yet (discovery is
         # per participant, and slow on a loaded machine): a lockstep episode of 0.5 s can end
