@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 from flexlink_control.metrics import step_metrics
-from flexlink_control.move import SETTLE_HOLD_S, MoveTracker, resolve_goal
+from flexlink_control.move import (
+    DEFAULT_TOLERANCE_FLOOR_RAD,
+    SETTLE_HOLD_S,
+    MoveTracker,
+    resolve_goal,
+)
 
 COUNT = 2 * math.pi / 4096
 L = 0.22
@@ -31,7 +36,10 @@ def test_goal_defaults_and_bad_values() -> None:
     assert g.tolerance_rad == pytest.approx(0.02 * 0.4)
     assert g.timeout_s == 10.0
     tiny = resolve_goal(0.1001, 0.0, 3.0, 0.1, resolution_rad=COUNT)
-    assert tiny.tolerance_rad == COUNT  # never finer than the encoder resolves
+    assert tiny.tolerance_rad == DEFAULT_TOLERANCE_FLOOR_RAD  # what the arm holds, not 2e-6
+    asked = resolve_goal(0.1001, 1e-6, 3.0, 0.1, resolution_rad=COUNT)
+    assert asked.tolerance_rad == COUNT  # an asked tolerance: never finer than a count
+    assert resolve_goal(0.2, 2e-3, 3.0, 0.1, resolution_rad=COUNT).tolerance_rad == 2e-3
     with pytest.raises(ValueError, match="target_angle_rad=nan"):
         resolve_goal(math.nan, 0.0, 0.0, 0.0, resolution_rad=COUNT)
 
@@ -73,3 +81,33 @@ def test_times_out_and_a_zero_step_has_no_metrics() -> None:
     assert state == "settled"
     r = still.result(True, "settled")
     assert r.tip is None and r.hub is None
+
+
+def test_a_move_to_where_the_hub_is_settles_despite_friction_and_count_hunting() -> None:
+    # The launched graph's retried goal of issue 20: start at the target; the hub stuck 1.7e-4
+    # rad off by friction and hunting by a count, the tip a few um: settled with the default
+    # tolerance (it timed out "still moving" when 2 % of the zero step was one count).
+    fine = 2 * math.pi / (4096 * 50)  # the motor-shaft encoder at the hub
+    goal = resolve_goal(0.5, 0.0, 5.0, 0.49999, resolution_rad=fine)
+    tracker = MoveTracker(goal, L)
+    rng = np.random.default_rng(0)
+    for j in range(400):
+        theta = 0.5 - 1.7e-4 + fine * float(rng.integers(-1, 2))
+        state = tracker.add(j * 1e-3, theta, 5e-6 * float(rng.standard_normal()))
+        if state != "moving":
+            break
+    assert state == "settled"
+
+
+def test_a_timeout_says_whether_the_hub_moved() -> None:
+    goal = resolve_goal(0.5, 0.0, 2.0, 0.3, resolution_rad=COUNT)
+    stuck = MoveTracker(goal, L)  # the amplifier disabled: the hub stays at the start
+    states = [stuck.add(j * 1e-3, 0.3, 0.0) for j in range(2001)]
+    assert states[-1] == "timeout"
+    msg = stuck.timeout_message()
+    assert msg.startswith("not settled within 2.0 s: the hub stood still at 0.30000 rad")
+    assert "-0.20000 rad from the target" in msg and "amplifier" in msg
+    swinging = MoveTracker(goal, L)  # a sustained oscillation about the target
+    for j in range(2001):
+        swinging.add(j * 1e-3, 0.5 + 0.05 * math.sin(2 * math.pi * 2.0 * j * 1e-3), 0.0)
+    assert swinging.timeout_message() == "not settled within 2.0 s (still moving)"

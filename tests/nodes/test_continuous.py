@@ -292,29 +292,32 @@ def test_move_hub_action_settles_with_metrics(continuous: Graph) -> None:
         spin_until(g.side.executor, result.done, 40.0, "the move's result")
         return result.result().result
 
+    results = []
     for _ in range(3):  # again after a watchdog trip, as in Graph.move
         g.enable()
         drives = len(g.drive.msgs)
-        r = send(MoveHub.Goal(target_angle_rad=0.4, tolerance_rad=0.0, timeout_s=20.0))
-        if r.settled or not g.tripped_since(drives):
+        results.append(send(MoveHub.Goal(target_angle_rad=0.4, tolerance_rad=0.0, timeout_s=20.0)))
+        if results[-1].settled or not g.tripped_since(drives):
             break
-    # the hub reaches the target; the metrics of the step are measured
+    print("move_hub:", [m.message for m in results])
+    r = results[-1]
+    # the hub reaches the target and the move settles; a goal retried after a watchdog trip
+    # starts at the target and gets the default tolerance's floor, not 2 % of a zero step (one
+    # count, which the arm does not hold: such moves timed out "still moving"; issue 20)
     assert abs(r.final_hub_angle_rad - 0.4) <= 0.02 * 0.4, r.message
-    for value in (r.rise_time_s, r.elapsed_s):
-        assert math.isfinite(value) and value > 0, r
-    assert r.overshoot_pct >= 0
-    # Settled is asserted only when reported: on a loaded CI machine a move that reached the
-    # target reported "not settled within 20 s (still moving)" in 1 of 3 runs (and the launched
-    # graph's in 2 of 4; issue 20, open: not yet understood). Reported, it comes with its metrics.
-    print(f"move_hub: {r.message}")
-    if r.settled:
-        assert math.isfinite(r.hub_settling_time_s) and r.hub_settling_time_s > 0, r
+    assert r.settled, r
+    # the step's metrics come from a move that made a step (a retried one may start at the
+    # target: no step, no metrics)
+    step = next((m for m in results if math.isfinite(m.rise_time_s)), results[0])
+    for value in (step.rise_time_s, step.elapsed_s):
+        assert math.isfinite(value) and value > 0, step
+    assert step.overshoot_pct >= 0
+    if step.settled:
+        assert math.isfinite(step.hub_settling_time_s) and step.hub_settling_time_s > 0, step
         # the tip's Table 4.1 settling time needs the tip in the 2 % band for good within the
         # move's record, which ends 0.1 s after the tracker's (wider) criterion holds: NaN when
         # the record ends first (seen once here: a criterion mismatch of issue 20, noted)
-        assert math.isnan(r.settling_time_s) or 0 < r.settling_time_s <= r.elapsed_s, r
-    else:
-        assert "not settled within 20.0 s" in r.message, r.message
+        assert math.isnan(step.settling_time_s) or 0 < step.settling_time_s <= step.elapsed_s
     assert feedback, "no feedback during the move"
     assert all(math.isfinite(f.feedback.hub_angle_rad) for f in feedback)
 

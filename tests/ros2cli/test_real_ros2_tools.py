@@ -207,8 +207,7 @@ for attempt in 1 2 3; do
   timeout 60 ros2 action send_goal /flexlink/controller/move_hub flexlink_msgs/action/MoveHub \
     "{target_angle_rad: 0.5, tolerance_rad: 0.0, timeout_s: 20.0}" | tee "$WORK/action.txt" \
     || true
-  awk '/final_hub_angle_rad:/ { d = $2 - 0.5; if (d < 0) d = -d; exit !(d <= 0.01) }' \
-    "$WORK/action.txt" && break
+  grep -q "settled: true" "$WORK/action.txt" && break
 done
 kill -INT -- -$LAUNCH
 for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
@@ -272,17 +271,16 @@ def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
     angles = [float(m) for m in re.findall(r"^angle_rad: (-?[0-9.e-]+)$", out, re.MULTILINE)]
     assert angles and abs(angles[-1] - 0.3) <= 0.02 * 0.3, angles
     assert "Goal accepted" in out, out[-4000:]
-    # the last move's result (earlier ones ended by a watchdog trip): the hub is at the target.
-    # Whether it also reports settled is not asserted here: in this launched graph a move that
-    # reached the target reported "not settled within 20 s (still moving)" in 2 of 4 runs
-    # (issue 20, open); tests/nodes/test_continuous.py asserts settled with metrics.
+    # the last move's result (earlier ones ended by a watchdog trip): settled at the target.
+    # A goal retried after a trip starts at the target: its default tolerance is the floor
+    # (3 mrad), not 2 % of a zero step (one count, which the arm does not hold: such moves
+    # timed out "still moving" at the target in 2 of 4 runs; issue 20).
     last = out[out.rindex("Result:") :]
     final = re.search(r"final_hub_angle_rad: (-?[0-9.e-]+)", last)
     assert final is not None and abs(float(final.group(1)) - 0.5) <= 0.02 * 0.5, last
-    if "settled: true" in last:
-        assert "SUCCEEDED" in last, last
-        settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)", last)
-        assert settling is not None and 0.0 < float(settling.group(1)) < 20.0, last
+    assert "settled: true" in last and "SUCCEEDED" in last, out[-4000:]
+    settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)\n", last)  # NaN without a step
+    assert settling is None or 0.0 < float(settling.group(1)) < 20.0, last
 
 
 def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:

@@ -79,7 +79,12 @@ from rclpy.task import Future
 
 from flexlink_control.excitation import Excitation, ExcitationError, ExcitationSpec
 from flexlink_control.law import LAWS, make_controller
-from flexlink_control.move import MoveResult, MoveTracker, resolve_goal
+from flexlink_control.move import (
+    DEFAULT_TOLERANCE_FLOOR_RAD,
+    MoveResult,
+    MoveTracker,
+    resolve_goal,
+)
 from flexlink_control.state_feedback import (
     QUANSER_ALPHA_FILTER,
     QUANSER_RATE_FILTER,
@@ -203,6 +208,15 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
         "answer ticks strictly in sequence, waiting for a missing tick to be resent (lockstep: "
         "flexlink up sets it; realtime answers the newest tick)",
         read_only=True,
+    ),
+    ParamSpec(
+        "move_tolerance_floor_rad",
+        DEFAULT_TOLERANCE_FLOOR_RAD,
+        "continuous: the least default tolerance of a move_hub goal (one without its own "
+        "tolerance: 2 % of the step, at least this) [rad]; ASSUMED 3 mrad, what the arm holds "
+        "against friction (flexlink_control.move)",
+        low=0.0,
+        high=0.2,
     ),
     ParamSpec(
         "setpoint_wait_s",
@@ -443,6 +457,8 @@ class ControllerNode(Node):
             elif p.name.startswith("excitation"):
                 self.values[p.name] = p.value
                 self._make_excitation()
+            elif p.name == "move_tolerance_floor_rad":  # the next goal's default tolerance
+                self.values[p.name] = float(p.value)
         if changed:
             gains = tuple(float(self.values[k]) for k in self.gain_names)
             self.controller.set_gains(  # type: ignore[attr-defined]
@@ -663,6 +679,7 @@ class ControllerNode(Node):
                 float(req.timeout_s),
                 start,
                 resolution_rad=self.encoder_count_rad,
+                floor_rad=float(self.values["move_tolerance_floor_rad"]),
             )
         except ValueError as exc:
             return self._finish(goal_handle, MoveResult(False, str(exc), 0.0, start, self.last_y))
@@ -704,9 +721,7 @@ class ControllerNode(Node):
         if state == "settled":
             self._end_move(True, "settled")
         elif state == "timeout":
-            self._end_move(
-                False, f"not settled within {move.tracker.goal.timeout_s} s (still moving)"
-            )
+            self._end_move(False, move.tracker.timeout_message())
 
     def _end_move(self, settled: bool, message: str) -> None:
         move, self.move = self.move, None

@@ -23,7 +23,9 @@ from flexlink_control.metrics import MetricsError, StepMetrics, step_metrics
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",
+    "DEFAULT_TOLERANCE_FLOOR_RAD",
     "SETTLE_HOLD_S",
+    "STALL_WINDOW_S",
     "MoveGoal",
     "MoveResult",
     "MoveTracker",
@@ -40,6 +42,19 @@ DEFAULT_TIMEOUT_S = 10.0
 
 #: A goal's tolerance when it gives none: this fraction of the step size [-] (Table 4.1's 2 %).
 DEFAULT_BAND = 0.02
+
+#: The least default tolerance [rad] (the controller's ``move_tolerance_floor_rad``).
+#: ASSUMED: 3 mrad, the hub tolerance of the driver's own servo moves
+#: (``flexlink_hardware.motion.MoveSettings.target_tolerance_rad``). 2 % of a small step (a
+#: move to where the hub already is: a retried goal, a hold) came down to one encoder count
+#: (3e-5 rad on the motor-shaft encoder), which the arm does not hold: Coulomb friction leaves
+#: the hub ~1e-4 rad off with the rig gains, and such moves timed out "still moving" at the
+#: target (issue 20). Steps above 0.15 rad keep their 2 % band.
+DEFAULT_TOLERANCE_FLOOR_RAD = 3.0e-3
+
+#: A move that times out with the hub within this fraction of the tolerance over the last
+#: :data:`STALL_WINDOW_S` is reported as stalled, not as still moving.
+STALL_WINDOW_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -71,11 +86,14 @@ def resolve_goal(
     start_angle_rad: float,
     *,
     resolution_rad: float,
+    floor_rad: float = DEFAULT_TOLERANCE_FLOOR_RAD,
 ) -> MoveGoal:
-    """Fill a goal's defaults: tolerance 2 % of the step (at least one count), timeout 10 s.
+    """Fill a goal's defaults: tolerance 2 % of the step (at least ``floor_rad``), timeout 10 s.
 
     ``resolution_rad`` is the encoder's count (2 pi / counts per revolution): a tolerance finer
-    than the sensor can resolve could never be met on purpose, so it is raised to one count.
+    than the sensor can resolve could never be met on purpose, so any tolerance is raised to
+    one count. ``floor_rad`` bounds the *default* tolerance only (a goal that names its own
+    tolerance gets it): what the arm holds, see :data:`DEFAULT_TOLERANCE_FLOOR_RAD`.
 
     Raises
     ------
@@ -90,7 +108,10 @@ def resolve_goal(
     ):
         if not math.isfinite(value):
             raise ValueError(f"{name}={value!r} is not a finite number")
-    tol = tolerance_rad if tolerance_rad > 0 else DEFAULT_BAND * abs(target_rad - start_angle_rad)
+    if tolerance_rad > 0:
+        tol = tolerance_rad
+    else:
+        tol = max(DEFAULT_BAND * abs(target_rad - start_angle_rad), floor_rad)
     tol = max(tol, resolution_rad)
     timeout = timeout_s if timeout_s > 0 else DEFAULT_TIMEOUT_S
     return MoveGoal(float(target_rad), float(tol), float(timeout), float(start_angle_rad))
@@ -161,6 +182,27 @@ class MoveTracker:
         if t_s - self._t[0] >= self.goal.timeout_s:
             return "timeout"
         return "moving"
+
+    def timeout_message(self) -> str:
+        """Why a timed-out move did not settle: still moving, or stalled off the target.
+
+        Stalled: over the last :data:`STALL_WINDOW_S` the hub moved less than the tolerance
+        while outside it (an amplifier that is disabled or latched a fault, or friction).
+        """
+        head = f"not settled within {self.goal.timeout_s} s"
+        t = np.asarray(self._t)
+        recent = np.asarray(self._theta)[t >= t[-1] - STALL_WINDOW_S] if t.size else t
+        tol = self.goal.tolerance_rad
+        if recent.size >= 2 and float(np.ptp(recent)) < tol:
+            off = float(recent[-1]) - self.goal.target_rad
+            if abs(off) > tol:
+                return (
+                    f"{head}: the hub stood still at {recent[-1]:.5f} rad, {off:+.5f} rad from "
+                    f"the target (tolerance {tol:.3g} rad) for the last {STALL_WINDOW_S} s: is "
+                    "the amplifier enabled and without a latched fault (its diagnostics)?"
+                )
+            return f"{head}: the hub is within the tolerance, the tip deflection is not"
+        return f"{head} (still moving)"
 
     @property
     def elapsed_s(self) -> float:
