@@ -54,7 +54,10 @@ def test_settles_after_the_hold_and_reports_step_metrics() -> None:
         if states[-1] != "moving":
             break  # the action ends the move here
     k = states.index("settled")
-    inside = (np.abs(theta - 0.5) <= goal.tolerance_rad) & (np.abs(y) <= goal.tolerance_rad * L)
+    tip = L * theta + y
+    inside = (np.abs(theta - 0.5) <= goal.tolerance_rad) & (
+        np.abs(tip - L * 0.5) <= goal.tolerance_rad * L
+    )
     # the first sample from which it stays inside for the hold (computed independently)
     first = next(i for i in range(len(t)) if inside[i : i + round(SETTLE_HOLD_S / 1e-3) + 1].all())
     assert t[k] - t[first] == pytest.approx(SETTLE_HOLD_S, abs=1.5e-3)
@@ -64,6 +67,8 @@ def test_settles_after_the_hold_and_reports_step_metrics() -> None:
     want_hub = step_metrics(t[:n], theta[:n], 0.5)
     assert r.tip is not None and r.hub is not None
     assert r.tip.as_dict() == pytest.approx(want_tip.as_dict(), nan_ok=True)
+    # settled = the tip in Table 4.1's 2 % band for the hold: its settling time is in the record
+    assert 0 < r.tip.settling_time_s <= t[k] - SETTLE_HOLD_S + 1.5e-3
     assert r.hub.as_dict() == pytest.approx(want_hub.as_dict(), nan_ok=True)
     assert r.settled and r.final_hub_angle_rad == theta[k]
     assert r.elapsed_s == pytest.approx(t[k])

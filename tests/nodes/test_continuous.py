@@ -314,9 +314,9 @@ def test_move_hub_action_settles_with_metrics(continuous: Graph) -> None:
     assert step.overshoot_pct >= 0
     if step.settled:
         assert math.isfinite(step.hub_settling_time_s) and step.hub_settling_time_s > 0, step
-        # the tip's Table 4.1 settling time needs the tip in the 2 % band for good within the
-        # move's record, which ends 0.1 s after the tracker's (wider) criterion holds: NaN when
-        # the record ends first (seen once here: a criterion mismatch of issue 20, noted)
+        # settled = hub and tip position in the band for 0.1 s: with a step of 0.15 rad or more
+        # the band is Table 4.1's 2 %, so the tip's settling time is in the record (NaN only
+        # when a smaller step's band is the 3 mrad floor)
         assert math.isnan(step.settling_time_s) or 0 < step.settling_time_s <= step.elapsed_s
     assert feedback, "no feedback during the move"
     assert all(math.isfinite(f.feedback.hub_angle_rad) for f in feedback)

@@ -2,9 +2,12 @@
 
 The controller's ``move_hub`` action (flexlink_msgs/action/MoveHub) feeds every answered tick's
 measured hub angle ``theta`` [rad] (encoder) and tip deflection ``y(L, t)`` [m] (strain gauge,
-eq. 3.41) into a :class:`MoveTracker`. A move has *settled* once both the hub and the tip
-(``y / L``, the tip's angle off the hub line) have stayed within ``tolerance_rad`` of the target
-for :data:`SETTLE_HOLD_S`; it has *timed out* after ``timeout_s``. Its metrics are
+eq. 3.41) into a :class:`MoveTracker`. A move has *settled* once both the hub angle and the
+tip position ``p(L, t) = L theta + y`` have stayed within the band of the target (``tolerance_rad``
+on the hub, ``L * tolerance_rad`` on the tip: Table 4.1's 2 % band with the default tolerance)
+for :data:`SETTLE_HOLD_S`; it has *timed out* after ``timeout_s``. (The tip criterion was
+``|y| / L <= tolerance`` before: up to twice the band on the tip, so a settled move could have no
+Table 4.1 tip settling time within its record.) Its metrics are
 :func:`flexlink_control.metrics.step_metrics` of the tip position ``p(L, t) = L theta + y``
 (thesis eq. 3.1 at x = L) towards ``L theta_d`` and of the hub angle towards ``theta_d``, from
 the move's first sample, exactly as ``flexlink report`` computes them from a bag. Pure Python and
@@ -66,7 +69,7 @@ class MoveGoal:
     target_rad : float
         theta_d of the move [rad].
     tolerance_rad : float
-        Settling tolerance on the hub angle and on ``y / L`` [rad].
+        Settling tolerance on the hub angle [rad]; ``L`` times it on the tip position [m].
     timeout_s : float
         Give up after this long [s].
     start_angle_rad : float
@@ -143,7 +146,7 @@ class MoveTracker:
     goal : MoveGoal
         The resolved goal.
     link_length_m : float
-        L [m], for the tip position ``L theta + y`` and the tip's angle ``y / L``.
+        L [m], for the tip position ``L theta + y``.
     hold_s : float, optional
         Time within tolerance that counts as settled [s] (default :data:`SETTLE_HOLD_S`).
     """
@@ -161,7 +164,7 @@ class MoveTracker:
     ) -> Literal["moving", "settled", "timeout"]:
         """Add one tick's readings (time [s], angle [rad], tip deflection [m]); return the state.
 
-        ``settled`` once hub and tip have been within the tolerance for ``hold_s``, ``timeout``
+        ``settled`` once hub and tip position have been within the band for ``hold_s``, ``timeout``
         once ``timeout_s`` has passed since the first sample, else ``moving``.
         """
         if self._t and t_s <= self._t[-1]:
@@ -170,8 +173,10 @@ class MoveTracker:
         self._theta.append(theta_rad)
         self._y.append(y_m)
         tol = self.goal.tolerance_rad
+        length = self.link_length_m
         inside = (
-            abs(theta_rad - self.goal.target_rad) <= tol and abs(y_m) <= tol * self.link_length_m
+            abs(theta_rad - self.goal.target_rad) <= tol
+            and abs(length * theta_rad + y_m - length * self.goal.target_rad) <= tol * length
         )
         if not inside:
             self._inside_since = None
