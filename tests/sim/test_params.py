@@ -116,3 +116,14 @@ def test_config_dir_env_takes_precedence(tmp_path: Path, monkeypatch: pytest.Mon
     (tmp_path / "link2.yaml").write_text(yaml.safe_dump(doc))
     monkeypatch.setenv("FLEXLINK_CONFIG_DIR", str(tmp_path))
     assert load_preset("link2").name == "custom"
+
+
+def test_one_limit_rule_for_every_given_angle() -> None:
+    # plant and driver resets, theta_d, move targets and `flexlink up` all ask LimitParams
+    lim = load_preset("link1").limits
+    assert lim.between(lim.low_rad) and lim.between(lim.high_rad) and lim.between(0.0)
+    assert not lim.between(lim.high_rad + 1e-9) and not lim.between(float("nan"))
+    assert lim.refusal("setpoint_rad", 0.0) is None
+    msg = lim.refusal("initial_hub_angle_rad", lim.low_rad - 0.1)
+    assert msg is not None and msg.startswith("initial_hub_angle_rad=")
+    assert f"outside the limit switches [{lim.low_rad}, {lim.high_rad}] rad" in msg

@@ -317,7 +317,7 @@ class ControllerNode(Node):
         self._make_excitation()
         self.continuous = bool(v["continuous"])
         preset = load_preset(str(v["preset"]))
-        self.limits = (float(preset.limits.low_rad), float(preset.limits.high_rad))
+        self.limits = preset.limits
         self.link_length_m = float(preset.link.length_m)
         self.encoder_count_rad = 2.0 * math.pi / float(preset.encoder.counts_per_rev)
         reason = self._limit_reason(self.theta_d)
@@ -417,11 +417,11 @@ class ControllerNode(Node):
         return _THETA_D.check(theta_d) or self._limit_reason(theta_d)
 
     def _limit_reason(self, theta_d: float) -> str | None:
-        low, high = self.limits
-        if math.isfinite(theta_d) and not low <= theta_d <= high:
+        lim = self.limits
+        if math.isfinite(theta_d) and not lim.between(theta_d):
             return (
-                f"theta_d={theta_d!r} is beyond the limit switches [{low}, {high}] rad of preset "
-                f"{self.values['preset']}"
+                f"theta_d={theta_d!r} is beyond the limit switches [{lim.low_rad}, "
+                f"{lim.high_rad}] rad of preset {self.values['preset']}"
             )
         return None
 

@@ -452,11 +452,8 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
             response.message = f"not finite: {', '.join(bad)}"
         elif duration < 0.0:
             response.message = f"duration_s={duration!r} is negative"
-        elif not lim.low_rad < theta0 < lim.high_rad:
-            response.message = (
-                f"initial_hub_angle_rad={theta0!r} is outside the limit switches "
-                f"({lim.low_rad}, {lim.high_rad}) rad"
-            )
+        elif (outside := lim.refusal("initial_hub_angle_rad", theta0)) is not None:
+            response.message = outside
         elif self.continuous:
             response.message = CONTINUOUS_REFUSAL
         elif self.running:

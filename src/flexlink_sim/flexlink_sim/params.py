@@ -314,6 +314,23 @@ class LimitParams:
     low_rad: float
     high_rad: float
 
+    def between(self, angle_rad: float) -> bool:
+        """Tell whether a hub angle [rad] lies between the switches, ends included.
+
+        The one rule for every angle a user gives (initial angle, setpoint, theta_d, a move's
+        target), in the plant, the driver, the controller and ``flexlink up``. NaN is not.
+        """
+        return self.low_rad <= angle_rad <= self.high_rad
+
+    def refusal(self, name: str, angle_rad: float) -> str | None:
+        """Say why ``name = angle_rad`` is refused (outside the switches), None when it is not."""
+        if self.between(angle_rad):
+            return None
+        return (
+            f"{name}={angle_rad!r} is outside the limit switches "
+            f"[{self.low_rad}, {self.high_rad}] rad"
+        )
+
 
 @dataclass(frozen=True)
 class PlantParams:

@@ -254,7 +254,7 @@ def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
     preset = args.preset if args.preset is not None else str(plant.get("preset", "link1"))
     limits = load_preset(preset).limits
     for flag, value in (("--setpoint", args.setpoint), ("--initial", args.initial)):
-        if not limits.low_rad <= value <= limits.high_rad:
+        if not limits.between(value):
             raise ValueError(
                 f"{flag} {value!r} rad is outside the limit switches of preset {preset!r} "
                 f"[{limits.low_rad}, {limits.high_rad}] rad"
