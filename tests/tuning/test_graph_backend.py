@@ -46,7 +46,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
         record=False,
         preset="link2",
         model="amm",
-        params={"plant": {"noise_seed": -1}, "amplifier": {"preset": "link2"}},
+        params={"plant": {"noise_seed": -1}},  # --preset sets plant, controller, amplifier
     )
     files = params_files(opts, write_overrides(opts, tmp / "overrides.yaml"))
     with Launcher(

@@ -264,10 +264,11 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
 
     Sets the plant's ``mode`` (and ``preset``/``model`` when given; the preset also for the
     controller, whose state feedback needs the link length and whose ``theta_d`` the limit
-    switches bound), ``use_sim_time`` of the controller and amplifier (true in lockstep: their
-    clocks follow the plant's ``/clock``), ``continuous`` of plant and controller (continuous:
-    also ``thread_priority`` :data:`CONTINUOUS_PRIORITY` of controller and amplifier) and, when
-    ``opts.graph_id`` is not 0, every graph node's ``graph_id``.
+    switches bound, and for the amplifier, whose current limits it gives), ``use_sim_time`` of
+    the controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``),
+    ``continuous`` of plant and controller (continuous: also ``thread_priority``
+    :data:`CONTINUOUS_PRIORITY` of controller and amplifier) and, when ``opts.graph_id`` is not
+    0, every graph node's ``graph_id``.
     """
     sim_time = opts.mode == "lockstep"
     plant: dict[str, Any] = {"mode": opts.mode, "continuous": opts.continuous}
@@ -276,12 +277,11 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         "strict_tick_order": sim_time,
         "continuous": opts.continuous,
     }
-    if opts.preset is not None:
-        plant["preset"] = opts.preset
-        controller["preset"] = opts.preset
+    amplifier: dict[str, Any] = {"use_sim_time": sim_time}
+    if opts.preset is not None:  # one preset for the whole graph
+        plant["preset"] = controller["preset"] = amplifier["preset"] = opts.preset
     if opts.model is not None:
         plant["model"] = opts.model
-    amplifier: dict[str, Any] = {"use_sim_time": sim_time}
     if opts.continuous:  # answers on time for a whole run, on a busy machine too
         controller["thread_priority"] = amplifier["thread_priority"] = CONTINUOUS_PRIORITY
     body: dict[str, dict[str, Any]] = {

@@ -156,7 +156,12 @@ def generate_launch_description() -> LaunchDescription:
             name="driver",
             on_exit=Shutdown(reason="the driver exited"),
             namespace=NAMESPACE,
-            parameters=[graph_yaml, {"mode": mode, "continuous": continuous, **graph}],
+            # the rig's preset as the sim plant's (graph.yaml has no driver section): the
+            # encoder's counts per revolution, the limit switches and L come from it
+            parameters=[
+                graph_yaml,
+                {"mode": mode, "preset": preset, "continuous": continuous, **graph},
+            ],
             output="screen",
             condition=IfCondition(PythonExpression(["'", plant, "' == 'driver'"])),
         ),
@@ -166,7 +171,7 @@ def generate_launch_description() -> LaunchDescription:
             name="amplifier",
             on_exit=Shutdown(reason="the amplifier exited"),
             namespace=NAMESPACE,
-            parameters=[graph_yaml, sim_time, {"thread_priority": priority}],
+            parameters=[graph_yaml, sim_time, {"preset": preset, "thread_priority": priority}],
             output="screen",
         ),
         Node(

@@ -246,12 +246,23 @@ def _check_flags(args: argparse.Namespace) -> None:
         raise ValueError(f"--max-saturation {args.max_saturation!r} must be a number >= 0")
 
 
+def _graph_preset(args: argparse.Namespace, files: list[Path]) -> str:
+    """Return the run's preset: ``--preset``, else the driver's own (when it has one), the plant's.
+
+    config/graph.yaml names the sim plant's preset only; the driver (the real arm) takes the
+    same one, not its schema's default (the thesis' link1: another encoder, other limits).
+    """
+    if args.preset is not None:
+        return str(args.preset)
+    own = params_for(files, "driver").get("preset") if args.plant == "driver" else None
+    return str(own or params_for(files, "plant").get("preset") or "link1")
+
+
 def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
     """Refuse --setpoint and --initial outside the preset's limit switches (before start-up)."""
     from flexlink_sim.params import load_preset  # noqa: PLC0415
 
-    plant = params_for(files, "driver" if args.plant == "driver" else "plant")
-    preset = args.preset if args.preset is not None else str(plant.get("preset", "link1"))
+    preset = _graph_preset(args, files)
     limits = load_preset(preset).limits
     for flag, value in (("--setpoint", args.setpoint), ("--initial", args.initial)):
         if not limits.between(value):
@@ -278,9 +289,7 @@ def _excitation(args: argparse.Namespace, files: list[Path]) -> tuple[Excitation
     from flexlink_sim.params import load_preset  # noqa: PLC0415
 
     spec = _spec(args)
-    node = "plant" if args.plant == "sim" else "driver"
-    preset = args.preset or params_for(files, node).get("preset") or "link1"
-    limits = load_preset(str(preset)).limits
+    limits = load_preset(_graph_preset(args, files)).limits
     return spec, min(abs(limits.low_rad), abs(limits.high_rad)) - 0.1
 
 
@@ -316,6 +325,8 @@ def main(args: argparse.Namespace) -> int:
 
     given = params_files(opts, None)
     check_params_files(given)
+    if opts.plant == "driver":
+        opts.params.setdefault("driver", {})["preset"] = _graph_preset(args, given)
     _check_angles(args, given)
     # the flag of cli.main (installed from its first line), or our own
     interrupt: Interrupt = getattr(args, "_interrupt", None) or Interrupt()
