@@ -79,22 +79,29 @@ def test_missing_command_means_zero_drive(plant: tuple[PlantProcess, Probe]) -> 
     """The amplifier dies at tick 150: after the plant's drive timeout (50 ms) the hub coasts.
 
     The probe answers ticks late when the machine is busy (its readings queue), so it dies
-    at a wall time: when it has seen tick 150. Readings are stamped with the wall clock, so
-    coasting is judged from the readings stamped 50 ms (the drive timeout) plus 30 ms of
-    slack after that moment. Coasting means no mean acceleration: a quadratic fit over at
-    least 250 ms (more than two periods of the first flexible mode, whose vibration makes
-    the coasting hub's rate oscillate) gives an acceleration far below the driven one (friction
-    may decelerate the hub, so the fitted acceleration is compared signed, in the driven
-    direction, and in size).
+    at a wall time: when it has seen tick 150, or 150 ms after its first answer. Readings are
+    stamped with the wall clock, so coasting is judged from the readings stamped 50 ms (the
+    drive timeout) plus 30 ms of slack after that moment. Coasting means no mean
+    acceleration: a quadratic fit over at least 250 ms (more than two periods of the first
+    flexible mode, whose vibration makes the coasting hub's rate oscillate) gives an
+    acceleration far below the driven one (friction may decelerate the hub, so the fitted
+    acceleration is compared signed, in the driven direction, and in size).
     """
     _, probe = plant
     died_ns: list[int] = []
+    first_ns: list[int] = []
 
     def drive(j: int) -> float | None:
-        if j < 150 and not died_ns:
+        # dies at tick 150, or 150 ms of wall time after its first answer, whichever is first:
+        # with the readings queued on a loaded machine it saw tick 150 only ~750 ticks into
+        # the episode, and the hub it drove that long coasted into the limit switch (a driver
+        # latches that as a fault, and the next reset is refused)
+        now = time.time_ns()
+        first_ns[:] = first_ns or [now]
+        if j < 150 and now - first_ns[0] < 150_000_000 and not died_ns:
             return 0.1
         if not died_ns:
-            died_ns.append(time.time_ns())
+            died_ns.append(now)
         return None
 
     reset, run, rec = probe.episode(drive, duration_s=1.0)

@@ -107,8 +107,10 @@ def test_killing_the_controller_drops_the_drive_to_zero_within_the_watchdog_time
                 os.kill(pid, signal.SIGKILL)
                 killed_at.append(now)
 
+        # 3 s: the probe's first drive came more than 1 s into a 1.5 s episode on a machine
+        # loaded by two busy processes besides the test (the kill then never came)
         result = graph.client.episode(
-            graph.executor, setpoint_rad=0.3, duration_s=1.5, check=kill_after_half_a_second
+            graph.executor, setpoint_rad=0.3, duration_s=3.0, check=kill_after_half_a_second
         )
         assert result.success, result.message
         assert killed_at, "the episode ended before the controller was killed"

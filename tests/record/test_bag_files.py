@@ -29,10 +29,12 @@ from flexlink_msgs.msg import EncoderReading, MotorDrive
 T0 = 1_700_000_000_000_000_000
 
 
-def _encoder(tick: int, frame: str = "hub") -> bytes:
+def _encoder(tick: int, frame: str = "hub", stamp_ns: int | None = None) -> bytes:
+    """A reading stamped ``stamp_ns`` (default tick x 1 ms; a later episode needs later ones)."""
     m = EncoderReading(tick=tick, counts=tick * 3, counts_per_rev=4096, angle_rad=tick * 1e-3)
     m.header.frame_id = frame
-    m.header.stamp.sec, m.header.stamp.nanosec = divmod(tick * 1_000_000, 1_000_000_000)
+    stamp = tick * 1_000_000 if stamp_ns is None else stamp_ns
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
     return serialize_message(m)
 
 
@@ -243,7 +245,7 @@ def test_info_counts_missed_ticks_per_episode(tmp_path: Path) -> None:
             for j in range(100):
                 t = T0 + episode * 10**9 + j * 1_000_000
                 if j not in missing:
-                    bag.write(cid, t, _encoder(j))
+                    bag.write(cid, t, _encoder(j, stamp_ns=t))
                 if j % 10 == 0 and not (episode == 0 and j in (40, 50)):
                     bag.write(chat, t, serialize_message(String()))
     info = bag_info(tmp_path / "bag")
@@ -287,3 +289,17 @@ def test_resent_readings_are_duplicates_not_episodes() -> None:
     ticks = np.array([0, 1, 2, 3, 2, 3, 4, 5, 4, 5, 6, 0, 1, 2, 40, 41, 3, 4], dtype=np.int64)
     assert episode_starts(ticks).tolist() == [0, 11, 16]
     assert episode_starts(np.zeros(0, dtype=np.int64)).tolist() == []
+
+
+def test_resent_tick_zero_with_its_stamp_is_no_new_episode() -> None:
+    # The lockstep plant resends ticks 0 and 1 (pipeline 2) while the controller waits for the
+    # episode's setpoint: 0, 1, 0, 1, ... with the same stamps. The tick rule alone saw an
+    # episode at every tick 0 (45 in one loaded CI run); with the stamps they are resends. A
+    # later tick 0 with a new stamp is a reset.
+    ticks = np.array([0, 1, 0, 1, 0, 1, 2, 3, 0, 1, 2], dtype=np.int64)
+    ms = 1_000_000
+    stamps = np.array([0, ms, 0, ms, 0, ms, 2 * ms, 3 * ms, 9 * ms, 10 * ms, 11 * ms])
+    assert episode_starts(ticks).tolist() == [0, 2, 4, 8]  # ticks alone: every tick 0
+    assert episode_starts(ticks, stamps).tolist() == [0, 8]
+    with pytest.raises(ValueError, match="stamps_ns has shape"):
+        episode_starts(ticks, stamps[:-1])

@@ -289,10 +289,10 @@ def _topic(reader: Any, msgtype: str, what: str) -> str:
     return (preferred or names)[0]
 
 
-def _last_episode(ticks: NDArray[np.int64]) -> slice:
+def _last_episode(ticks: NDArray[np.int64], stamps_ns: NDArray[np.int64]) -> slice:
     from flexlink_record.info import episode_starts  # noqa: PLC0415
 
-    starts = episode_starts(ticks).tolist() if ticks.size else [0]
+    starts = episode_starts(ticks, stamps_ns).tolist() if ticks.size else [0]
     return slice(int(starts[-1]), int(ticks.size))
 
 
@@ -334,16 +334,21 @@ def load_bag(path: str | Path) -> IdentData:
         enc: list[tuple[int, int, float]] = []
         sg: list[tuple[int, float]] = []
         drv: list[tuple[int, int, float, float]] = []
+        sg_ns: list[int] = []  # header stamps: a resent tick 0 is no new episode
+        drv_ns: list[int] = []
         for message, msg in reader.decoded([enc_t, sg_t, dr_t]):
             if message.topic == enc_t:
                 stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
                 enc.append((int(msg.tick), stamp, float(msg.angle_rad)))
             elif message.topic == sg_t:
-                sg.append((read_tick(message.data)[0], float(msg.tip_deflection_m)))
+                tick, stamp = read_tick(message.data)
+                sg.append((tick, float(msg.tip_deflection_m)))
+                sg_ns.append(stamp)
             else:
                 drv.append(
                     (int(msg.tick), int(msg.mode), float(msg.current_a), float(msg.voltage_v))
                 )
+                drv_ns.append(read_tick(message.data)[1])
         params = _node_parameters(reader)
         run = reader.run_metadata()
     if len(enc) < 2 or not sg or not drv:
@@ -352,12 +357,12 @@ def load_bag(path: str | Path) -> IdentData:
             f"motor_drive {len(drv)})"
         )
     e_ticks = np.array([r[0] for r in enc], dtype=np.int64)
-    e_sl = _last_episode(e_ticks)
+    e_sl = _last_episode(e_ticks, np.array([r[1] for r in enc], dtype=np.int64))
     enc = enc[e_sl]
     s_ticks = np.array([r[0] for r in sg], dtype=np.int64)
-    sg = sg[_last_episode(s_ticks)]
+    sg = sg[_last_episode(s_ticks, np.array(sg_ns, dtype=np.int64))]
     d_ticks = np.array([r[0] for r in drv], dtype=np.int64)
-    drv = drv[_last_episode(d_ticks)]
+    drv = drv[_last_episode(d_ticks, np.array(drv_ns, dtype=np.int64))]
     notes: list[str] = []
     first = enc[0][0]
     by_tick_theta: dict[int, float] = {}

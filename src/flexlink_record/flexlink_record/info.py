@@ -226,7 +226,7 @@ def episode_spans(
     """
     if ticks.size == 0:
         return []
-    starts = [*episode_starts(ticks).tolist(), int(ticks.size)]
+    starts = [*episode_starts(ticks, stamps_ns).tolist(), int(ticks.size)]
     spans: list[EpisodeSpan] = []
     for k, (a, b) in enumerate(pairwise(starts)):
         seg, seg_stamps = ticks[a:b], stamps_ns[a:b]
@@ -278,24 +278,41 @@ class BagInfo:
 RESEND_WINDOW = 16
 
 
-def episode_starts(ticks: np.ndarray) -> np.ndarray:
+def episode_starts(ticks: np.ndarray, stamps_ns: np.ndarray | None = None) -> np.ndarray:
     """Return the indices where a new episode starts in a tick sequence (always 0 first).
 
     A new episode starts where the tick falls back to 0, or by more than ``RESEND_WINDOW``
-    (a reset); smaller steps back are resent readings of the same episode.
+    (a reset); smaller steps back are resent readings of the same episode. With the readings'
+    ``header.stamp`` [ns] (``stamps_ns``, same shape), a reading whose (tick, stamp) the current
+    episode already holds is a resent one too: the lockstep plant resends ticks 0 and 1 while
+    the controller waits for the episode's setpoint (on a loaded machine dozens of times), and
+    tick 0 after tick 1 is no reset then.
     """
     if ticks.size == 0:
         return np.zeros(0, dtype=np.int64)
-    step = np.diff(ticks.astype(np.int64))
-    prev = ticks[:-1]
-    new = ((ticks[1:] == 0) & (prev > 0)) | (step < -RESEND_WINDOW)
-    return np.concatenate([[0], np.flatnonzero(new) + 1]).astype(np.int64)
+    t = ticks.astype(np.int64)
+    step = np.diff(t)
+    prev = t[:-1]
+    new = np.flatnonzero(((t[1:] == 0) & (prev > 0)) | (step < -RESEND_WINDOW)) + 1
+    if stamps_ns is not None and new.size:
+        s = np.asarray(stamps_ns, dtype=np.int64)
+        if s.shape != t.shape:
+            raise ValueError(f"stamps_ns has shape {s.shape}, ticks {t.shape}")
+        kept: list[int] = []
+        start = 0
+        for i in new.tolist():
+            if np.any((t[start:i] == t[i]) & (s[start:i] == s[i])):
+                continue  # a resent reading of this episode
+            kept.append(i)
+            start = i
+        new = np.asarray(kept, dtype=np.int64)
+    return np.concatenate([[0], new]).astype(np.int64)
 
 
-def _tick_stats(stats: TopicStats, ticks: np.ndarray) -> None:
+def _tick_stats(stats: TopicStats, ticks: np.ndarray, stamps_ns: np.ndarray) -> None:
     if ticks.size == 0:
         return
-    segments = np.split(ticks, episode_starts(ticks)[1:])
+    segments = np.split(ticks, episode_starts(ticks, stamps_ns)[1:])
     stats.episodes = len(segments)
     for seg in segments:
         unique = np.unique(seg)
@@ -383,7 +400,11 @@ def bag_info(path: str | Path, *, gap_factor: float = 2.5) -> BagInfo:
                 if t.size > 1 and t[-1] > t[0]:
                     stats.rate_hz = (t.size - 1) / ((t[-1] - t[0]) * 1e-9)
             if name in tick_topics:
-                _tick_stats(stats, np.asarray(ticks[name], dtype=np.int64))
+                _tick_stats(
+                    stats,
+                    np.asarray(ticks[name], dtype=np.int64),
+                    np.asarray(stamps[name], dtype=np.int64),
+                )
             else:
                 _time_stats(stats, t, gap_factor)
             topics.append(stats)

@@ -193,10 +193,10 @@ def _one_topic(reader: BagReader, msgtype: str, wanted: str | None, what: str) -
     return (preferred or names)[0]
 
 
-def _episodes(ticks: NDArray[np.int64]) -> list[slice]:
+def _episodes(ticks: NDArray[np.int64], stamps_ns: NDArray[np.int64]) -> list[slice]:
     if ticks.size == 0:
         return []
-    cuts = [*episode_starts(ticks).tolist(), int(ticks.size)]
+    cuts = [*episode_starts(ticks, stamps_ns).tolist(), int(ticks.size)]
     return [slice(a, b) for a, b in pairwise(cuts)]
 
 
@@ -259,7 +259,7 @@ def load_episode(
             sp_name = None
         run = reader.run_metadata()
         enc: list[tuple[int, int, float, int]] = []
-        sg: list[tuple[int, float]] = []
+        sg: list[tuple[int, int, float]] = []
         setpoints: list[tuple[int, float, float, float]] = []
         counts_per_rev = 0
         topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
@@ -271,7 +271,7 @@ def load_episode(
                             message.log_time_ns))  # fmt: skip
                 counts_per_rev = counts_per_rev or int(decoded.counts_per_rev)
             elif message.topic == sg_topic:
-                sg.append((read_tick(message.data)[0], float(decoded.tip_deflection_m)))
+                sg.append((*read_tick(message.data), float(decoded.tip_deflection_m)))
             else:
                 setpoints.append(
                     (message.log_time_ns, float(decoded.hub_angle_rad),
@@ -281,9 +281,9 @@ def load_episode(
     if not enc:
         raise ReportError(f"bag {path}: no messages on {enc_topic}")
     e_tick = np.array([r[0] for r in enc], dtype=np.int64)
-    e_slices = _episodes(e_tick)
+    e_slices = _episodes(e_tick, np.array([r[1] for r in enc], dtype=np.int64))
     s_tick = np.array([r[0] for r in sg], dtype=np.int64)
-    s_slices = _episodes(s_tick)
+    s_slices = _episodes(s_tick, np.array([r[1] for r in sg], dtype=np.int64))
     try:
         e_sl = e_slices[episode]
     except IndexError:
@@ -311,7 +311,7 @@ def load_episode(
     e_rows = [enc[e_sl.start + i] for i in ie]
     stamps = np.array([r[1] for r in e_rows], dtype=np.int64)
     theta = np.array([r[2] for r in e_rows], dtype=np.float64)
-    y = np.array([sg[s_sl.start + i][1] for i in is_], dtype=np.float64)
+    y = np.array([sg[s_sl.start + i][2] for i in is_], dtype=np.float64)
     end_log = max(r[3] for r in e_rows)
     sp = [s for s in setpoints if s[0] <= end_log]
     last = sp[-1] if sp else None
