@@ -99,7 +99,8 @@ def test_a_second_graph_is_refused_and_another_graphs_drives_never_reach_the_pla
         # first of at most 5 (all of them must be ignored alike).
         for attempt in range(1, 6):
             mixed = client.episode(graph.executor, setpoint_rad=0.5, duration_s=0.5)
-            print(f"mixed episode {attempt}: {mixed.stats['other_graph_drives']} foreign drives")
+            foreign = mixed.stats["other_graph_drives"]
+            print(f"mixed episode {attempt}: {foreign} foreign drives, {mixed.ticks} ticks")
             if mixed.stats["other_graph_drives"] > 0:
                 break
         assert not intruders.exited(), (tmp_path / "intruders.log").read_text()

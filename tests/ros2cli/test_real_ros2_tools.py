@@ -185,16 +185,18 @@ timeout -s INT 12 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderRea
 echo "== stamps: $(wc -l < "$WORK/stamps.csv") readings"
 # the moves are not about the watchdog (tests/nodes/test_continuous.py, MOVE_WATCHDOG_S): a
 # busy machine stalls the graph past the default 10 ms and the latched trip stops the move
-timeout 30 ros2 param set /flexlink/amplifier watchdog_timeout_s 0.1
+timeout 60 ros2 param set /flexlink/amplifier watchdog_timeout_s 0.1 || true
 for attempt in 1 2 3; do
   # re-enable first: on a busy machine a stall may have tripped the 10 ms watchdog
   timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
-    > /dev/null
-  echo "== param set"; timeout 30 ros2 param set /flexlink/controller theta_d 0.3
+    > /dev/null || true
+  echo "== param set"; timeout 30 ros2 param set /flexlink/controller theta_d 0.3 || true
   sleep 4
   echo "== echo"
+  # || true: on a busy machine the command printed its message but had not exited when its
+  # timeout came (exit 124 ended the script); the printed message is what is checked
   timeout 20 ros2 topic echo --once /flexlink/encoder flexlink_msgs/msg/EncoderReading \
-    | tee "$WORK/echo.txt"
+    | tee "$WORK/echo.txt" || true
   awk '/angle_rad:/ { d = $2 - 0.3; if (d < 0) d = -d; exit !(d <= 0.006) }' "$WORK/echo.txt" \
     && break
 done
@@ -203,7 +205,7 @@ for attempt in 1 2 3; do
   # latches until re-enabled: the hub then stays where it is and the move times out)
   echo "== action"
   timeout 30 ros2 service call /flexlink/amplifier/enable std_srvs/srv/SetBool "{data: true}" \
-    > /dev/null
+    > /dev/null || true
   timeout 60 ros2 action send_goal /flexlink/controller/move_hub flexlink_msgs/action/MoveHub \
     "{target_angle_rad: 0.5, tolerance_rad: 0.0, timeout_s: 20.0}" | tee "$WORK/action.txt" \
     || true

@@ -93,7 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             interrupt.__exit__(None, None, None)
             if _AS_COMMAND:
                 _python_handlers()
-        return int(args._main(args) or 0)
+        return _leave(int(args._main(args) or 0))
     except BaseException as exc:
         if interrupt.signum is not None and not isinstance(exc, SystemExit):
             # A signal arrived (Interrupted, or what it became inside an import or rclpy, e.g.
@@ -103,13 +103,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.flush()
             os._exit(exit_code(interrupt.signum))
         if isinstance(exc, KeyboardInterrupt):
-            return 130
+            return _leave(130)
         if isinstance(exc, CommandError | ValueError | OSError):
             print(f"flexlink {command}: error: {exc}", file=sys.stderr)
-            return 2
+            return _leave(2)
         raise
+
     finally:
         interrupt.__exit__(None, None, None)
+
+
+def _leave(code: int) -> int:
+    """Return ``code``; as the ``flexlink`` command, exit at once while a clean-up thread runs.
+
+    A daemon clean-up thread still inside rclpy when the interpreter finalizes aborts the
+    process (exit 134, a C++ "terminate called" message) instead of exiting with ``code``.
+    """
+    from flexlink_bringup.interrupt import cleanup_still_running  # noqa: PLC0415
+
+    if _AS_COMMAND and cleanup_still_running():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 def _python_handlers() -> None:

@@ -125,6 +125,18 @@ class Interrupt:
         os._exit(code)
 
 
+#: Clean-up threads :func:`bounded` left running. A daemon thread still inside rclpy's C++ when
+#: the interpreter finalizes aborts the process ("terminate called ... FATAL: exception not
+#: rethrown", exit 134 instead of the command's code: seen once when ``flexlink up`` refused a
+#: second graph on a loaded machine), so ``flexlink`` leaves by ``os._exit`` while one runs.
+LEFT_BEHIND: list[threading.Thread] = []
+
+
+def cleanup_still_running() -> bool:
+    """Tell whether a clean-up thread :func:`bounded` left behind is still running."""
+    return any(t.is_alive() for t in LEFT_BEHIND)
+
+
 def bounded(
     action: Callable[[], Any], timeout_s: float, what: str, log: Callable[[str], None]
 ) -> bool:
@@ -147,6 +159,7 @@ def bounded(
     thread.join(timeout_s)
     if thread.is_alive():
         log(f"{what} did not finish within {timeout_s:g} s; left behind")
+        LEFT_BEHIND.append(thread)
         return False
     if errors:
         log(f"{what} failed: {errors[0]!r}")
