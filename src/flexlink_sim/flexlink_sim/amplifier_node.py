@@ -152,8 +152,6 @@ class AmplifierNode(Node):
         self.fault = ""
         self.last_tick = 0
         self.last_stamp = TimeMsg()
-        self.last_stamp_ns = -1  # of the newest command taken (a late one does not move it)
-        self.episode_start_ns = -1  # the stamp of the current episode's tick 0
         # the fields of each recent normal answer, by (tick, stamp): a repeated tick gets them again
         self.answers: OrderedDict[tuple[int, int], _Answer] = OrderedDict()
         # one message, refilled for every drive (cheaper than building one per tick)
@@ -168,7 +166,6 @@ class AmplifierNode(Node):
             "enables": 0,
             "other_graph_commands": 0,
             "episode_ends": 0,
-            "late_commands": 0,
         }
         self.pub_drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -237,27 +234,6 @@ class AmplifierNode(Node):
         ticks = round(duration * self.sample_rate_hz) if math.isfinite(duration) else 0
         self.end_tick = ticks - 1 if ticks > 0 else None
 
-    def _starts_episode(self, tick: int, stamp_ns: int) -> bool:
-        """Tell whether the command of ``tick`` stamped ``stamp_ns`` [ns] opens an episode.
-
-        Tick 0 does, unless it is the current episode's tick 0 again (a resend with its stamp:
-        the lockstep plant resends ticks 0 and 1 while the controller waits for the setpoint);
-        a lower tick than the newest does only with a later stamp (its episode's tick 0 was
-        lost). A late command of this episode (a lower tick, an older stamp: on a loaded
-        machine commands arrive out of order) never gets here (``_on_command`` drops it,
-        counted): it zeroed the I^2t state mid-episode, and a graph episode then folded back
-        later than the offline one (a CI failure).
-        """
-        if tick == 0:
-            if stamp_ns == self.episode_start_ns:
-                return False
-            self.episode_start_ns = stamp_ns
-            return True
-        if tick < self.last_tick and stamp_ns > self.last_stamp_ns:
-            self.episode_start_ns = -1
-            return True
-        return False
-
     def _on_command(self, msg: MotorCommand) -> None:
         if msg.graph_id != self.graph_id:
             self.counters["other_graph_commands"] += 1  # another graph's controller: ignored
@@ -268,17 +244,10 @@ class AmplifierNode(Node):
         if cached is not None and not self.fault and self.enabled:
             self._publish(*cached)  # a repeated tick: same drive, model not stepped
             return
-        if tick < self.last_tick and key[1] < self.last_stamp_ns:
-            # a late command of a tick already passed (not cached: never answered here): the
-            # plant has applied a newer drive; stepping the I^2t model with it would make the
-            # graph's thermal state differ from the offline one
-            self.counters["late_commands"] += 1
-            return
-        if self._starts_episode(tick, key[1]):
+        if tick == 0 or tick < self.last_tick:
             self.amp.reset()  # a new episode: thermal state zeroed, as simulate_episode does
         self.last_tick = tick
         self.last_stamp = msg.header.stamp
-        self.last_stamp_ns = key[1]
         self.counters["commands"] += 1
         u = float(msg.voltage_v)
         if not self.enabled:
