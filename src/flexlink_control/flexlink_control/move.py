@@ -55,8 +55,8 @@ DEFAULT_BAND = 0.02
 #: target (issue 20). Steps above 0.15 rad keep their 2 % band.
 DEFAULT_TOLERANCE_FLOOR_RAD = 3.0e-3
 
-#: A move that times out with the hub within this fraction of the tolerance over the last
-#: :data:`STALL_WINDOW_S` is reported as stalled, not as still moving.
+#: The last stretch of a timed-out move [s] over which a hub that moved less than the
+#: tolerance, outside it, is reported as stalled, not as still moving.
 STALL_WINDOW_S = 1.0
 
 
