@@ -1,0 +1,233 @@
+"""The tick protocol, pure (no rclpy): stamps, tick keys, answer caches, the new-episode rule.
+
+Every per-tick message of the graph (docs/graph.md) carries the tick index j and one stamp,
+the plant's clock at tick j (sim time in lockstep, wall time in realtime).
+The pair identifies a tick across episodes and resends:
+
+- **stamps** are int nanoseconds here (:func:`stamp_ns`); a ``builtin_interfaces/Time`` is
+  ``(sec, nanosec)`` with ``0 <= nanosec < 1e9`` (:func:`sec_nanosec`, :func:`to_stamp`);
+- a **tick key** is ``(tick, stamp_ns)`` (:data:`TickKey`, :func:`tick_key`): a resent tick
+  has the same key, tick j of the next episode a later stamp;
+- an **answer cache** (:class:`AnswerCache`) keeps the answers of the last few ticks by key, so a
+  repeated tick is answered again without stepping a filter or a model twice;
+- the **new-episode rule** (:func:`starts_episode`, :class:`EpisodeTracker`), the one the
+  controller and the amplifier apply to the ticks they answer.
+
+The nodes (``controller_node``, ``amplifier_node``, ``plant_node``) only map messages onto these.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
+from typing import Any, Generic, Protocol, TypeVar
+
+__all__ = [
+    "NS_PER_S",
+    "TIME_SEC_RANGE",
+    "AnswerCache",
+    "EpisodeTracker",
+    "StampLike",
+    "TickError",
+    "TickKey",
+    "sec_nanosec",
+    "stamp_ns",
+    "starts_episode",
+    "tick_key",
+    "to_stamp",
+]
+
+#: Nanoseconds per second.
+NS_PER_S = 1_000_000_000
+
+#: A tick's identity: ``(tick index, stamp [ns])``.
+TickKey = tuple[int, int]
+
+#: The seconds a ``builtin_interfaces/Time`` holds (int32) [s].
+TIME_SEC_RANGE = range(-(2**31), 2**31)
+
+T = TypeVar("T")
+S = TypeVar("S")
+
+
+class TickError(ValueError):
+    """A bad value for the tick protocol (a cache bound, a stamp a Time cannot hold)."""
+
+
+class StampLike(Protocol):
+    """Anything with ``sec`` [s] and ``nanosec`` [ns] (``builtin_interfaces/Time``)."""
+
+    sec: int
+    nanosec: int
+
+
+def stamp_ns(stamp: StampLike) -> int:
+    """Return ``stamp`` as int nanoseconds: ``sec * 1e9 + nanosec``.
+
+    Parameters
+    ----------
+    stamp : StampLike
+        ``sec`` [s] and ``nanosec`` [ns]; ``nanosec`` need not be below 1e9 (it carries into
+        the seconds) and ``sec`` may be negative.
+
+    Returns
+    -------
+    int
+        The time [ns], exact (Python ints: no rounding at any magnitude).
+    """
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def sec_nanosec(ns: int) -> tuple[int, int]:
+    """Split a time [ns] into ``(sec, nanosec)`` with ``0 <= nanosec < 1e9``.
+
+    The inverse of :func:`stamp_ns`. Floor division, as ``builtin_interfaces/Time`` and rclpy's
+    ``Time.to_msg`` count: ``-1 ns`` is ``(-1, 999_999_999)``.
+    """
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return sec, nanosec
+
+
+def to_stamp(ns: int, cls: Callable[..., S]) -> S:
+    """Return a time [ns] as ``cls(sec=..., nanosec=...)``, e.g. ``builtin_interfaces.msg.Time``.
+
+    Raises
+    ------
+    TickError
+        When the seconds are beyond what a ``builtin_interfaces/Time`` holds (int32,
+        :data:`TIME_SEC_RANGE`), naming ``ns``: the message classes do not check their field
+        ranges (unless ``ROS_PYTHON_CHECK_FIELDS`` is set), so it would fail only when published.
+    """
+    sec, nanosec = sec_nanosec(ns)
+    if sec not in TIME_SEC_RANGE:
+        raise TickError(f"stamp {ns!r} ns is beyond a builtin_interfaces/Time (int32 seconds)")
+    return cls(sec=sec, nanosec=nanosec)
+
+
+def tick_key(msg: Any) -> TickKey:
+    """Return the :data:`TickKey` ``(msg.tick, msg.header.stamp [ns])`` of a per-tick message."""
+    return int(msg.tick), stamp_ns(msg.header.stamp)
+
+
+class AnswerCache(Generic[T]):
+    """The answers of the last ``bound`` ticks, by :data:`TickKey`.
+
+    First in, first out: when a :meth:`put` of a new key makes the cache hold more than
+    ``bound`` answers, the one put first goes. A :meth:`get` does not refresh a key, and a
+    :meth:`put` of a key already held replaces its answer in place (its age stays that of its
+    first put), as an :class:`~collections.OrderedDict` assignment does.
+
+    Parameters
+    ----------
+    bound : int
+        How many answers are kept, at least 1.
+
+    Raises
+    ------
+    TickError
+        When ``bound`` is not an integer >= 1 (naming it).
+    """
+
+    def __init__(self, bound: int) -> None:
+        if int(bound) != bound or bound < 1:
+            raise TickError(f"AnswerCache bound={bound!r} must be an integer >= 1")
+        self._bound = int(bound)
+        self._items: OrderedDict[TickKey, T] = OrderedDict()
+
+    @property
+    def bound(self) -> int:
+        """How many answers the cache keeps at most."""
+        return self._bound
+
+    def get(self, key: TickKey) -> T | None:
+        """Return the answer of ``key``, or None when it was never put or has been evicted."""
+        return self._items.get(key)
+
+    def put(self, key: TickKey, answer: T) -> None:
+        """Keep ``answer`` for ``key``; evict the oldest answer beyond the bound."""
+        self._items[key] = answer
+        while len(self._items) > self._bound:
+            self._items.popitem(last=False)
+
+    def clear(self) -> None:
+        """Forget every answer."""
+        self._items.clear()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._items
+
+    def __iter__(self) -> Iterator[TickKey]:
+        """Iterate over the keys held, oldest first."""
+        return iter(self._items)
+
+
+def starts_episode(tick: int, stamp_ns: int, last_tick: int, last_stamp_ns: int | None) -> bool:
+    """Tell whether tick ``tick`` stamped ``stamp_ns`` [ns] starts a new episode.
+
+    The one rule of the controller and the amplifier: a tick starts an episode when its stamp
+    is later than that of the newest tick answered (``last_tick``, ``last_stamp_ns``; None:
+    nothing answered yet) and it is tick 0 or a tick lower than ``last_tick``::
+
+        stamp_ns > last_stamp_ns and (tick == 0 or tick < last_tick)
+
+    Why the stamp condition (stamps never run backwards: the lockstep plant's sim time carries
+    on across episodes, the realtime plant stamps wall time):
+
+    - a tick 0 resent with the same stamp (the lockstep plant resends an unanswered tick; the
+      answer cache normally catches it, but not one answered while the amplifier was disabled
+      or faulted, nor one already evicted) is the same episode. Restarting on it would reset the
+      controller's filters and zero the amplifier's thermal (I^2 t) state a second time, after
+      tick 0 had already stepped them: the next ticks would not be those of the offline
+      :func:`flexlink_control.episode.simulate_episode`.
+    - a lower tick with an older stamp is a late message (realtime reordering, or a straggler
+      of the previous episode), not a new episode. The amplifier's old rule (``tick == 0 or
+      tick < last``) zeroed its thermal state on such a message in the middle of an episode, so
+      a motor near its continuous-current limit was let off its I^2 t budget by a late packet.
+    - a lower tick with a later stamp is a new episode even when its tick 0 was lost (the
+      graph then joins it where it is).
+
+    A plant restarted with its sim time back at 0 while the controller and amplifier run on
+    does not start an episode by this rule; the graph is started and stopped as a whole
+    (``flexlink up``, the launch files), and the strict controller needs rising stamps anyway.
+    """
+    if last_stamp_ns is not None and stamp_ns <= last_stamp_ns:
+        return False
+    return tick == 0 or tick < last_tick
+
+
+class EpisodeTracker:
+    """The newest tick answered and the :func:`starts_episode` rule on it.
+
+    ``last_tick`` is -1 and ``last_stamp_ns`` None until a tick is answered. :meth:`answered`
+    moves them only forward in time: a late message (an older stamp) answered by a realtime
+    node does not pull the reference back (else the next tick of the current episode, lower
+    than a straggler's tick and later than its stamp, would look like a new episode).
+    """
+
+    def __init__(self) -> None:
+        self.last_tick = -1
+        self.last_stamp_ns: int | None = None
+
+    def starts_episode(self, tick: int, stamp_ns: int) -> bool:
+        """Tell whether tick ``tick`` stamped ``stamp_ns`` [ns] starts a new episode."""
+        return starts_episode(tick, stamp_ns, self.last_tick, self.last_stamp_ns)
+
+    def follows(self, tick: int, stamp_ns: int) -> bool:
+        """Tell whether ``tick`` is the one after the newest answered, with a later stamp."""
+        later = self.last_stamp_ns is None or stamp_ns > self.last_stamp_ns
+        return later and tick == self.last_tick + 1
+
+    def answered(self, tick: int, stamp_ns: int) -> None:
+        """Record that tick ``tick`` stamped ``stamp_ns`` [ns] was answered."""
+        if self.last_stamp_ns is None or stamp_ns > self.last_stamp_ns:
+            self.last_tick = tick
+            self.last_stamp_ns = stamp_ns
+
+    def observe(self, tick: int, stamp_ns: int) -> bool:
+        """Answer tick ``tick`` (:meth:`answered`); return whether it starts a new episode."""
+        new = self.starts_episode(tick, stamp_ns)
+        self.answered(tick, stamp_ns)
+        return new

@@ -1,0 +1,218 @@
+"""The pure tick protocol (flexlink_sim.tick): stamps, tick keys, answer cache, new-episode rule.
+
+No graph: the functions the controller and amplifier nodes call, on the cases they meet.
+Everything here is integer arithmetic, so every comparison is exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pytest
+from builtin_interfaces.msg import Time as TimeMsg
+from flexlink_sim.tick import (
+    NS_PER_S,
+    AnswerCache,
+    EpisodeTracker,
+    TickError,
+    sec_nanosec,
+    stamp_ns,
+    starts_episode,
+    tick_key,
+    to_stamp,
+)
+from hypothesis import given
+from hypothesis import strategies as st
+
+
+@dataclass
+class _Stamp:
+    """A Time-like value without the message's field range checks (any int sec)."""
+
+    sec: int
+    nanosec: int
+
+
+# ------------------------------------------------------------------ stamps
+@pytest.mark.parametrize(
+    ("ns", "pair"),
+    [
+        (0, (0, 0)),
+        (1, (0, 1)),
+        (999_999_999, (0, 999_999_999)),
+        (1_000_000_000, (1, 0)),
+        (1_700_000_000_123_456_789, (1_700_000_000, 123_456_789)),
+        (-1, (-1, 999_999_999)),  # floor division: nanosec stays in [0, 1e9)
+        (-1_000_000_000, (-1, 0)),
+        (-1_500_000_000, (-2, 500_000_000)),
+        (2**80 + 7, (2**80 // NS_PER_S, 2**80 % NS_PER_S + 7)),  # beyond int64: exact
+    ],
+)
+def test_sec_nanosec_known_values(ns: int, pair: tuple[int, int]) -> None:
+    assert sec_nanosec(ns) == pair
+    assert stamp_ns(_Stamp(*pair)) == ns
+
+
+def test_nanosecond_carry() -> None:
+    # an unnormalized nanosec carries into the seconds, and the split normalizes it
+    assert stamp_ns(_Stamp(1, 1_500_000_000)) == 2_500_000_000
+    assert sec_nanosec(stamp_ns(_Stamp(1, 1_500_000_000))) == (2, 500_000_000)
+    assert stamp_ns(_Stamp(-3, 2_999_999_999)) == -1
+
+
+@given(st.integers(min_value=-(2**100), max_value=2**100))
+def test_round_trip_any_int(ns: int) -> None:
+    sec, nanosec = sec_nanosec(ns)
+    assert 0 <= nanosec < NS_PER_S
+    assert stamp_ns(_Stamp(sec, nanosec)) == ns
+
+
+#: The times [ns] a builtin_interfaces/Time holds: int32 seconds.
+_LOW_NS, _HIGH_NS = -(2**31) * NS_PER_S, 2**31 * NS_PER_S - 1
+
+
+@given(st.integers(min_value=_LOW_NS, max_value=_HIGH_NS))
+def test_round_trip_through_time_message(ns: int) -> None:
+    msg = to_stamp(ns, TimeMsg)
+    assert isinstance(msg, TimeMsg)
+    assert stamp_ns(msg) == ns
+    assert stamp_ns(to_stamp(ns, _Stamp)) == ns
+
+
+@pytest.mark.parametrize("ns", [_LOW_NS, _HIGH_NS])
+def test_time_message_range_ends(ns: int) -> None:
+    assert stamp_ns(to_stamp(ns, TimeMsg)) == ns
+
+
+@pytest.mark.parametrize("ns", [_LOW_NS - 1, _HIGH_NS + 1, 2**80])
+def test_to_stamp_refuses_what_a_time_cannot_hold(ns: int) -> None:
+    with pytest.raises(TickError, match=f"stamp {ns} ns"):
+        to_stamp(ns, TimeMsg)
+
+
+def test_tick_key_of_a_message() -> None:
+    @dataclass
+    class _Header:
+        stamp: _Stamp
+
+    @dataclass
+    class _Msg:
+        tick: int
+        header: _Header
+
+    assert tick_key(_Msg(42, _Header(_Stamp(3, 5)))) == (42, 3 * NS_PER_S + 5)
+
+
+# ------------------------------------------------------------------ answer cache
+def test_cache_get_put_len() -> None:
+    cache: AnswerCache[str] = AnswerCache(3)
+    assert cache.bound == 3
+    assert len(cache) == 0
+    assert cache.get((0, 0)) is None
+    cache.put((0, 0), "a")
+    assert cache.get((0, 0)) == "a"
+    assert (0, 0) in cache
+    assert cache.get((0, 1)) is None  # same tick, other stamp: another tick
+    assert cache.get((1, 0)) is None
+    assert len(cache) == 1
+
+
+def test_cache_bound_and_eviction_order() -> None:
+    cache: AnswerCache[int] = AnswerCache(3)
+    for j in range(5):
+        cache.put((j, j * 1_000_000), j)
+        assert len(cache) == min(j + 1, 3)
+    assert list(cache) == [(2, 2_000_000), (3, 3_000_000), (4, 4_000_000)]
+    assert cache.get((0, 0)) is None
+    assert cache.get((1, 1_000_000)) is None
+    assert cache.get((2, 2_000_000)) == 2
+
+
+def test_cache_is_first_in_first_out() -> None:
+    # a get does not refresh a key; a put of a held key replaces its answer in place
+    cache: AnswerCache[str] = AnswerCache(2)
+    cache.put((0, 0), "a")
+    cache.put((1, 1), "b")
+    assert cache.get((0, 0)) == "a"
+    cache.put((0, 0), "A")
+    assert len(cache) == 2
+    assert cache.get((0, 0)) == "A"
+    cache.put((2, 2), "c")  # evicts (0, 0), the first put, though read and replaced since
+    assert list(cache) == [(1, 1), (2, 2)]
+    cache.clear()
+    assert len(cache) == 0
+
+
+@pytest.mark.parametrize("bound", [0, -1, 2.5])
+def test_cache_refuses_bad_bound(bound: float) -> None:
+    with pytest.raises(TickError, match=f"bound={bound!r}"):
+        AnswerCache(bound)  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ new-episode rule
+MS = 1_000_000  # one 1 kHz tick [ns]
+
+
+@pytest.mark.parametrize(
+    ("tick", "stamp", "last_tick", "last_stamp", "new"),
+    [
+        pytest.param(0, 0, -1, None, True, id="first tick 0"),
+        pytest.param(5, 5 * MS, -1, None, False, id="first tick joins a running episode"),
+        pytest.param(1, 1 * MS, 0, 0, False, id="next tick"),
+        pytest.param(0, 0, 0, 0, False, id="tick 0 resent, same stamp"),
+        pytest.param(0, 0, 3, 3 * MS, False, id="tick 0 resent after tick 3"),
+        pytest.param(0, 100 * MS, 99, 99 * MS, True, id="new episode: tick 0, later stamp"),
+        pytest.param(3, 103 * MS, 99, 99 * MS, True, id="lower tick, later stamp (tick 0 lost)"),
+        pytest.param(3, 3 * MS, 4, 4 * MS, False, id="lower tick, older stamp: late message"),
+        pytest.param(0, 0, 4, 4 * MS, False, id="tick 0, older stamp: late message"),
+        pytest.param(7, 7 * MS, 4, 4 * MS, False, id="a tick skipped"),
+        pytest.param(4, 5 * MS, 4, 4 * MS, False, id="same tick, later stamp"),
+    ],
+)
+def test_starts_episode(
+    tick: int, stamp: int, last_tick: int, last_stamp: int | None, new: bool
+) -> None:
+    assert starts_episode(tick, stamp, last_tick, last_stamp) is new
+    tracker = EpisodeTracker()
+    if last_stamp is not None:
+        tracker.answered(last_tick, last_stamp)
+    assert tracker.starts_episode(tick, stamp) is new
+
+
+def test_tracker_two_episodes_with_resends_and_a_late_message() -> None:
+    tracker = EpisodeTracker()
+    assert (tracker.last_tick, tracker.last_stamp_ns) == (-1, None)
+    seen = [tracker.observe(j, j * MS) for j in range(4)]
+    assert seen == [True, False, False, False]
+    assert tracker.observe(0, 0) is False  # tick 0 resent
+    assert (tracker.last_tick, tracker.last_stamp_ns) == (3, 3 * MS)  # not pulled back
+    # episode 2 starts at 10 ms; a straggler of episode 1 (tick 2) comes after its tick 1
+    assert tracker.observe(0, 10 * MS) is True
+    assert tracker.observe(1, 11 * MS) is False
+    assert tracker.observe(2, 2 * MS) is False
+    assert (tracker.last_tick, tracker.last_stamp_ns) == (1, 11 * MS)
+    assert tracker.observe(2, 12 * MS) is False  # the next tick, not a new episode
+
+
+def test_tracker_late_straggler_does_not_make_the_next_tick_an_episode() -> None:
+    # a late tick 900 of the previous episode after tick 3 of this one: tick 4 (lower than 900,
+    # later than its stamp) would be a new episode if the straggler moved the reference
+    tracker = EpisodeTracker()
+    tracker.answered(999, 999 * MS)
+    for j in range(4):
+        tracker.observe(j, (1000 + j) * MS)
+    assert tracker.observe(900, 900 * MS) is False
+    assert tracker.starts_episode(4, 1004 * MS) is False
+
+
+def test_follows() -> None:
+    tracker = EpisodeTracker()
+    assert tracker.follows(0, 0)
+    assert not tracker.follows(1, MS)
+    tracker.answered(0, 0)
+    assert tracker.follows(1, MS)
+    assert not tracker.follows(1, 0)  # same stamp as the answered tick 0: not after it
+    assert not tracker.follows(2, 2 * MS)
+    tracker.answered(1, MS)
+    tracker.answered(0, 0)  # a late tick 0 answered again: the reference stays at tick 1
+    assert tracker.follows(2, 2 * MS)
