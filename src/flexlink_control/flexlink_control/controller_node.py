@@ -17,8 +17,10 @@ angle and the strain-gauge tip deflection of the same tick.
   stamp) have arrived; readings of two ticks may be in flight at once (lockstep pipeline).
   A repeated tick (the lockstep plant republishes when a message was lost) is answered from a
   cache keyed by (tick, stamp): the filters are stepped once per tick, never twice.
-- Tick 0, or a tick lower than the last answered with a newer stamp, starts a new episode
-  (stamps never run backwards: sim time carries on across episodes): the filters are reset
+- Tick 0 or a tick lower than the newest answered, either stamped later than that one,
+  starts a new episode (:func:`flexlink_sim.tick.starts_episode`, the amplifier's rule too;
+  stamps never run backwards: sim time carries on across episodes; a tick 0 resent with its
+  stamp or a late message does not restart the episode): the filters are reset
   to rest at that tick's encoder angle and zero deflection (the episode starts at rest,
   undeflected; no derivative kick), exactly as :func:`flexlink_control.episode.simulate_episode`.
 - The gains of either law and ``theta_d`` are dynamic parameters with ranges: a change takes
@@ -51,7 +53,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -70,6 +71,7 @@ from flexlink_sim.node_support import (
     validate_parameters,
 )
 from flexlink_sim.params import load_preset
+from flexlink_sim.tick import AnswerCache, EpisodeTracker, TickKey, stamp_ns, tick_key
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.clock import Clock, ClockType
@@ -328,14 +330,14 @@ class ControllerNode(Node):
         self.last_theta = math.nan
         self.last_y = math.nan
         # Readings by (tick, stamp) until both of a tick are in; answers of the last ticks.
-        self.pending: dict[tuple[int, int], list[Any]] = {}
+        self.pending: dict[TickKey, list[Any]] = {}
         # the command of each recent tick, by (tick, stamp): a repeated tick gets it again
-        self.answers: OrderedDict[tuple[int, int], tuple[int, Any, float]] = OrderedDict()
+        self.answers: AnswerCache[tuple[int, Any, float]] = AnswerCache(_CACHE)
         # one message, refilled for every command (cheaper than building one per tick)
         self._m_cmd = MotorCommand(graph_id=int(v["graph_id"]))
         self._m_cmd.header.frame_id = "hub"
-        self.answered_tick = -1
-        self.answered_stamp = -1
+        # the newest tick answered and the new-episode rule (flexlink_sim.tick)
+        self.episode = EpisodeTracker()
         # strict (lockstep): the stamp of the newest setpoint from the topic [ns]. A plant's
         # reset stamps its setpoint with the coming episode's tick-0 stamp; a reading of tick j
         # stamped s belongs to the episode that started at s - j * dt, and is answered only once
@@ -473,8 +475,7 @@ class ControllerNode(Node):
         finally:
             # a refused setpoint still opens its episode (run with the previous theta_d, the
             # refusal logged): a lockstep episode must not wait for a setpoint forever
-            stamp = msg.header.stamp
-            self.setpoint_stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+            self.setpoint_stamp_ns = stamp_ns(msg.header.stamp)
             if self.strict:
                 self._answer_awaiting_setpoint()
 
@@ -488,7 +489,7 @@ class ControllerNode(Node):
         if ready:
             self._maybe_answer(min(ready, key=lambda k: (k[1] - k[0] * self.dt_ns, k[0])))
 
-    def _awaits_setpoint(self, key: tuple[int, int]) -> bool:
+    def _awaits_setpoint(self, key: TickKey) -> bool:
         """Strict: hold a reading that opens an episode until that episode's setpoint is in.
 
         Held at most ``setpoint_wait_s`` of wall time from the first time this episode's
@@ -514,10 +515,10 @@ class ControllerNode(Node):
         )
         return False
 
-    def _episode_open(self, key: tuple[int, int]) -> bool:
+    def _episode_open(self, key: TickKey) -> bool:
         """Tell whether the setpoint of the episode of reading ``key`` (tick, stamp) is in."""
-        tick, stamp_ns = key
-        return stamp_ns - tick * self.dt_ns <= self.setpoint_stamp_ns
+        tick, stamp = key
+        return stamp - tick * self.dt_ns <= self.setpoint_stamp_ns
 
     def _take_setpoint(self, msg: Setpoint) -> None:
         value = float(msg.hub_angle_rad)
@@ -554,22 +555,17 @@ class ControllerNode(Node):
             self.pub_setpoint.publish(msg)
 
     # ------------------------------------------------------------------ readings
-    @staticmethod
-    def _key(msg: EncoderReading | StrainGaugeReading) -> tuple[int, int]:
-        stamp = msg.header.stamp
-        return int(msg.tick), int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
     def _on_encoder(self, msg: EncoderReading) -> None:
-        key = self._key(msg)
+        key = tick_key(msg)
         self.pending.setdefault(key, [None, None])[0] = msg
         self._maybe_answer(key)
 
     def _on_strain(self, msg: StrainGaugeReading) -> None:
-        key = self._key(msg)
+        key = tick_key(msg)
         self.pending.setdefault(key, [None, None])[1] = msg
         self._maybe_answer(key)
 
-    def _maybe_answer(self, key: tuple[int, int]) -> None:
+    def _maybe_answer(self, key: TickKey) -> None:
         enc, sg = self.pending[key]
         if enc is None or sg is None:
             return
@@ -579,12 +575,10 @@ class ControllerNode(Node):
             self.counters["repeats"] += 1
             self._publish_command(*cached)
             return
-        tick, stamp_ns = key
-        new_episode = (tick == 0 and stamp_ns > self.answered_stamp) or (
-            tick < self.answered_tick and stamp_ns > self.answered_stamp
-        )
-        follows = tick == self.answered_tick + 1 and stamp_ns > self.answered_stamp
-        joins = tick >= 2 and (new_episode or self.answered_tick < 0)
+        tick, stamp = key
+        new_episode = self.episode.starts_episode(tick, stamp)
+        follows = self.episode.follows(tick, stamp)
+        joins = tick >= 2 and (new_episode or self.episode.last_tick < 0)
         if self.strict and (tick == 0 or not follows) and self._awaits_setpoint(key):
             self.pending[key] = [enc, sg]  # answered when the setpoint comes (_on_setpoint)
             return
@@ -597,7 +591,7 @@ class ControllerNode(Node):
             self.pending[key] = [enc, sg]
             self.counters["deferred"] += 1
             return
-        if new_episode or tick == 0:
+        if new_episode:
             self.need_reset = True
             self.counters["episodes"] += 1
             if self.excitation is not None:
@@ -633,21 +627,18 @@ class ControllerNode(Node):
             if abs(u) >= self.controller.output_limit_v:
                 self.counters["saturated"] += 1
         answer = (tick, enc.header.stamp, u)
-        self.answered_tick = tick
-        self.answered_stamp = stamp_ns
-        self.answers[key] = answer
-        if len(self.answers) > _CACHE:
-            self.answers.popitem(last=False)
+        self.episode.answered(tick, stamp)
+        self.answers.put(key, answer)
         if len(self.pending) > _CACHE:  # readings whose partner was lost
-            for old in [k for k in self.pending if k[1] < stamp_ns][: len(self.pending) - _CACHE]:
+            for old in [k for k in self.pending if k[1] < stamp][: len(self.pending) - _CACHE]:
                 del self.pending[old]
         self.counters["answers"] += 1
         self._publish_command(*answer)
         if self.move is not None and math.isfinite(theta) and math.isfinite(y):
-            self._track_move(stamp_ns * 1e-9, theta, y)
+            self._track_move(stamp * 1e-9, theta, y)
         if self.strict:  # a deferred next tick may be complete now
             for nxt, (e, g) in list(self.pending.items()):
-                if nxt[0] == tick + 1 and nxt[1] > stamp_ns and e is not None and g is not None:
+                if nxt[0] == tick + 1 and nxt[1] > stamp and e is not None and g is not None:
                     self._maybe_answer(nxt)
                     break
 
@@ -763,7 +754,7 @@ class ControllerNode(Node):
         values["law"] = self.law
         values.update({k: self.values[k] for k in self.gain_names})
         values["theta_d"] = self.theta_d
-        values["last_tick"] = self.answered_tick
+        values["last_tick"] = self.episode.last_tick
         if self.last_refusal:
             values["last_refusal"] = self.last_refusal
         level, message = DiagnosticStatus.OK, "ok"

@@ -20,13 +20,19 @@ check comes one timeout after the newest command (no polling while commands flow
 timeout while they do not). When commands stop for longer than
 ``watchdog_timeout_s`` (default 10 ms) after the first command since enabling, the output drops
 to zero, a fault drive is published and the fault latches.
+
+A repeated tick (same tick and stamp, :class:`flexlink_sim.tick.AnswerCache` of the last 8
+normal answers) gets the same drive without stepping the model. A command that starts a new
+episode by :func:`flexlink_sim.tick.starts_episode` (the controller's rule: tick 0 or a tick
+below the newest command's, stamped later than it) zeroes the thermal state, as
+:func:`flexlink_control.episode.simulate_episode` does; a tick 0 resent with its stamp, or a late
+command with an older stamp, does not.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,9 +54,13 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
+from flexlink_sim.tick import AnswerCache, EpisodeTracker, tick_key
 
 #: The fields of one drive: tick, stamp, current [A], voltage [V], saturated, fault reason.
 _Answer = tuple[int, TimeMsg, float, float, bool, str]
+
+#: How many recent normal answers are kept for repeated ticks.
+_CACHE = 8
 
 __all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "main"]
 
@@ -150,10 +160,13 @@ class AmplifierNode(Node):
         self.enabled = bool(v["start_enabled"])
         self.armed = False  # fed at least once since enabling
         self.fault = ""
+        # the tick and stamp of the last command (watchdog message, the drive of a disable)
         self.last_tick = 0
         self.last_stamp = TimeMsg()
+        # the newest command and the new-episode rule (flexlink_sim.tick, the controller's too)
+        self.episode = EpisodeTracker()
         # the fields of each recent normal answer, by (tick, stamp): a repeated tick gets them again
-        self.answers: OrderedDict[tuple[int, int], _Answer] = OrderedDict()
+        self.answers: AnswerCache[_Answer] = AnswerCache(_CACHE)
         # one message, refilled for every drive (cheaper than building one per tick)
         self._m_drive = MotorDrive(mode=self.mode_code, graph_id=self.graph_id)
         self._m_drive.header.frame_id = "hub"
@@ -238,13 +251,13 @@ class AmplifierNode(Node):
         if msg.graph_id != self.graph_id:
             self.counters["other_graph_commands"] += 1  # another graph's controller: ignored
             return
-        tick = int(msg.tick)
-        key = (tick, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+        key = tick_key(msg)
+        tick = key[0]
         cached = self.answers.get(key)
         if cached is not None and not self.fault and self.enabled:
             self._publish(*cached)  # a repeated tick: same drive, model not stepped
             return
-        if tick == 0 or tick < self.last_tick:
+        if self.episode.observe(*key):
             self.amp.reset()  # a new episode: thermal state zeroed, as simulate_episode does
         self.last_tick = tick
         self.last_stamp = msg.header.stamp
@@ -295,9 +308,7 @@ class AmplifierNode(Node):
         )
         answer = (tick, msg.header.stamp, current, voltage, saturated, "")
         self._publish(*answer)
-        self.answers[key] = answer
-        if len(self.answers) > 8:
-            self.answers.popitem(last=False)
+        self.answers.put(key, answer)
 
     def _check_watchdog(self) -> None:
         if not self.enabled or self.fault or not self.armed:
