@@ -15,6 +15,7 @@ from flexlink_sim.tick import (
     AnswerCache,
     EpisodeTracker,
     TickError,
+    from_sec_nanosec,
     sec_nanosec,
     stamp_ns,
     starts_episode,
@@ -51,6 +52,7 @@ class _Stamp:
 def test_sec_nanosec_known_values(ns: int, pair: tuple[int, int]) -> None:
     assert sec_nanosec(ns) == pair
     assert stamp_ns(_Stamp(*pair)) == ns
+    assert from_sec_nanosec(*pair) == ns
 
 
 def test_nanosecond_carry() -> None:

@@ -58,7 +58,6 @@ ROS_LAYER = {
 #: replaces that inheritance with a public protocol.
 _ARMNODE = "issue 15: ArmNode/ArmIO refactor pending"
 PRIVATE_ALLOWED: dict[tuple[str, str], str] = {
-    ("flexlink_hardware.driver_node", "imports flexlink_sim.plant_node._stamp"): _ARMNODE,
     **{
         ("flexlink_hardware.driver_node", f"DriverNode {how} PlantNode's private {name}"): _ARMNODE
         for how, name in [

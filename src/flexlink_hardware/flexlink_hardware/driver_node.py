@@ -25,6 +25,7 @@ import sys
 import time
 from typing import Any
 
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_sim.node_support import (
     NodeRuntime,
@@ -34,7 +35,8 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
-from flexlink_sim.plant_node import CONTINUOUS_REFUSAL, PlantNode, _stamp
+from flexlink_sim.plant_node import CONTINUOUS_REFUSAL, PlantNode
+from flexlink_sim.tick import to_stamp
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
@@ -554,7 +556,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         rate = (r.angle_rad - prev.angle_rad) / self.dt_s if prev is not None and j > 0 else 0.0
         self.reading = r
         ns = self._now_ns_for_tick(j)
-        stamp = _stamp(ns)
+        stamp = to_stamp(ns, TimeMsg)
         self.last_stamp_ns = ns
         enc = EncoderReading(
             tick=j,

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flexlink_sim.tick import stamp_ns
 from numpy.typing import NDArray
 
 from flexlink_ident.errors import DataError
@@ -336,7 +337,7 @@ def load_bag(path: str | Path) -> IdentData:
         drv: list[tuple[int, int, float, float]] = []
         for message, msg in reader.decoded([enc_t, sg_t, dr_t]):
             if message.topic == enc_t:
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                stamp = stamp_ns(msg.header.stamp)
                 enc.append((int(msg.tick), stamp, float(msg.angle_rad)))
             elif message.topic == sg_t:
                 sg.append((read_tick(message.data)[0], float(msg.tip_deflection_m)))

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flexlink_sim.tick import from_sec_nanosec
 
 from flexlink_record.reader import BagReader
 
@@ -83,7 +84,7 @@ def read_tick(data: bytes) -> tuple[int, int]:
     pos = 16 + length
     pos += (-(pos - 4)) % 8
     (tick,) = struct.unpack_from(end + "Q", data, pos)
-    return int(tick), sec * 1_000_000_000 + nsec
+    return int(tick), from_sec_nanosec(sec, nsec)
 
 
 @dataclass

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flexlink_sim.tick import stamp_ns
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
@@ -117,8 +118,7 @@ def _stamp_ns(msg: Any) -> int:
     header = getattr(msg, "header", None)
     if header is None:
         return 0
-    stamp = header.stamp
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return stamp_ns(header.stamp)
 
 
 @dataclass

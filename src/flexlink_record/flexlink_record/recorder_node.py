@@ -44,6 +44,7 @@ from flexlink_sim.node_support import (
     ros_session,
     validate_parameters,
 )
+from flexlink_sim.tick import sec_nanosec
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.callback_groups import CallbackGroup
@@ -154,7 +155,8 @@ def _duration(value: Any) -> dict[str, int]:
     ns = int(getattr(value, "nanoseconds", 0))
     if ns >= 2**63 - 1 or ns < 0:
         return dict(INFINITE_DURATION)
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    sec, nsec = sec_nanosec(ns)
+    return {"sec": sec, "nsec": nsec}
 
 
 def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:

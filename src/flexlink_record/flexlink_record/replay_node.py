@@ -23,6 +23,7 @@ from flexlink_sim.node_support import (
     ros_session,
     validate_parameters,
 )
+from flexlink_sim.tick import sec_nanosec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -143,9 +144,7 @@ class ReplayNode(Node):
                 wait_until(deadline, spin_s=_SPIN_S)
                 if self.clock_pub is not None and message.log_time_ns - last_clock >= period_ns:
                     clock = Clock()
-                    clock.clock.sec, clock.clock.nanosec = divmod(
-                        message.log_time_ns, 1_000_000_000
-                    )
+                    clock.clock.sec, clock.clock.nanosec = sec_nanosec(message.log_time_ns)
                     self.clock_pub.publish(clock)
                     last_clock = message.log_time_ns
                 self.publishers_by_topic[message.topic].publish(message.data)

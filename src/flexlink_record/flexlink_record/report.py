@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from flexlink_control.fitness import mise_fitness
 from flexlink_control.metrics import StepMetrics, step_metrics
+from flexlink_sim.tick import stamp_ns
 from numpy.typing import NDArray
 
 from flexlink_record.errors import ReportError
@@ -265,9 +266,8 @@ def load_episode(
         topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
         for message, decoded in reader.decoded(topics):
             if message.topic == enc_topic:
-                stamp = decoded.header.stamp
-                stamp_ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-                enc.append((int(decoded.tick), stamp_ns, float(decoded.angle_rad),
+                stamp = stamp_ns(decoded.header.stamp)
+                enc.append((int(decoded.tick), stamp, float(decoded.angle_rad),
                             message.log_time_ns))  # fmt: skip
                 counts_per_rev = counts_per_rev or int(decoded.counts_per_rev)
             elif message.topic == sg_topic:

@@ -74,6 +74,7 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
+from flexlink_sim.tick import to_stamp
 
 __all__ = ["CONTINUOUS_REFUSAL", "PLANT_PARAMS", "PlantNode", "main"]
 
@@ -213,10 +214,6 @@ CONTINUOUS_REFUSAL = (
 )
 
 _CLOCK_QOS = QoSProfile(depth=1)  # reliable, keep last 1 (rclpy's /clock subscriber is best effort)
-
-
-def _stamp(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class PlantNode(Node):
@@ -535,7 +532,7 @@ class PlantNode(Node):
     def _header_stamp(ns: int) -> Any:
         from std_msgs.msg import Header  # noqa: PLC0415
 
-        return Header(stamp=_stamp(ns), frame_id="hub")
+        return Header(stamp=to_stamp(ns, TimeMsg), frame_id="hub")
 
     def _sample_and_publish(self, j: int) -> None:
         """Sample the sensors from x_j and publish tick j's messages (cached for resends)."""
@@ -569,7 +566,7 @@ class PlantNode(Node):
     def _publish(self, j: int, sample: tuple[Any, ...], resend: bool = False) -> None:
         """Fill the node's reusable messages with tick j's ``sample`` and publish them."""
         ns, counts, angle, bridge, defl, x = sample
-        stamp = _stamp(ns)
+        stamp = to_stamp(ns, TimeMsg)
         enc, sg = self._m_enc, self._m_sg
         enc.header.stamp = stamp
         enc.tick = j

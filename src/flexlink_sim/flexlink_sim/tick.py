@@ -30,6 +30,7 @@ __all__ = [
     "StampLike",
     "TickError",
     "TickKey",
+    "from_sec_nanosec",
     "sec_nanosec",
     "stamp_ns",
     "starts_episode",
@@ -75,7 +76,15 @@ def stamp_ns(stamp: StampLike) -> int:
     int
         The time [ns], exact (Python ints: no rounding at any magnitude).
     """
-    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+    return from_sec_nanosec(stamp.sec, stamp.nanosec)
+
+
+def from_sec_nanosec(sec: int, nanosec: int) -> int:
+    """Return the time ``sec`` [s] + ``nanosec`` [ns] as int nanoseconds (as :func:`stamp_ns`).
+
+    For stamps read without a message object (a CDR header, a ``(sec, nanosec)`` pair).
+    """
+    return int(sec) * NS_PER_S + int(nanosec)
 
 
 def sec_nanosec(ns: int) -> tuple[int, int]:
