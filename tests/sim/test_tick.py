@@ -1,4 +1,4 @@
-"""The pure tick protocol (flexlink_sim.tick): stamps, tick keys, answer cache, new-episode rule.
+"""The pure tick protocol (flexlink_sim.tick): stamps, keys, answer cache, episodes, statistics.
 
 No graph: the functions the controller and amplifier nodes call, on the cases they meet.
 Everything here is integer arithmetic, so every comparison is exact.
@@ -6,13 +6,18 @@ Everything here is integer arithmetic, so every comparison is exact.
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
 from dataclasses import dataclass
 
 import pytest
 from builtin_interfaces.msg import Time as TimeMsg
 from flexlink_sim.tick import (
+    EPISODE_COUNTERS,
     NS_PER_S,
     AnswerCache,
+    EpisodeStats,
     EpisodeTracker,
     TickError,
     from_sec_nanosec,
@@ -218,3 +223,50 @@ def test_follows() -> None:
     tracker.answered(1, MS)
     tracker.answered(0, 0)  # a late tick 0 answered again: the reference stays at tick 1
     assert tracker.follows(2, 2 * MS)
+
+
+# ------------------------------------------------------------------ episode statistics
+#: The keys of run_episode's JSON, in order, as the plant node emitted them before EpisodeStats
+#: (docs/plant-interface.md; flexlink_bringup.episode and the tuner's graph backend read them).
+_JSON_KEYS = [
+    "success", "reason", "mode", "dt_s", "ticks", "wall_time_s", "speed_x_realtime",
+    "scheduling", "late_ticks", "overrun_ticks", "resends", "rejected_drives", "stale_drives",
+    "foreign_drives", "other_graph_drives", "limit_ticks", "limit_hits", "lateness_us",
+    "period_jitter_us", "loop_latency_us",
+]  # fmt: skip
+
+
+def _stats(**over: object) -> EpisodeStats:
+    pct = {"p50": 12.5, "p99": 80.0, "max": 140.0, "n": 2000}
+    values: dict[str, object] = {
+        "success": True, "reason": "", "mode": "lockstep", "dt_s": 0.001, "ticks": 2000,
+        "wall_time_s": 1.25, "speed_x_realtime": 1.6, "scheduling": "normal",
+        **{key: j for j, key in enumerate(EPISODE_COUNTERS)},
+        "lateness_us": dict(pct), "period_jitter_us": dict(pct), "loop_latency_us": dict(pct),
+    }  # fmt: skip
+    values.update(over)
+    return EpisodeStats(**values)  # type: ignore[arg-type]
+
+
+def test_episode_stats_json_keys_and_order() -> None:
+    assert list(_stats().as_dict()) == _JSON_KEYS
+    assert list(EPISODE_COUNTERS) == _JSON_KEYS[8:17]
+
+
+def test_episode_stats_as_dict_values_and_json_round_trip() -> None:
+    stats = _stats(success=False, reason="stopped (SIGINT/SIGTERM)", speed_x_realtime=math.nan)
+    d = stats.as_dict()
+    assert d["other_graph_drives"] == EPISODE_COUNTERS.index("other_graph_drives")
+    assert d["loop_latency_us"] == {"p50": 12.5, "p99": 80.0, "max": 140.0, "n": 2000}
+    back = json.loads(json.dumps(d, allow_nan=True, separators=(",", ":")))
+    assert math.isnan(back.pop("speed_x_realtime"))
+    d.pop("speed_x_realtime")
+    assert back == d
+
+
+def test_episode_stats_is_frozen_and_as_dict_a_copy() -> None:
+    stats = _stats()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        stats.ticks = 3  # type: ignore[misc]
+    stats.as_dict()["lateness_us"]["p50"] = -1.0
+    assert stats.lateness_us["p50"] == 12.5

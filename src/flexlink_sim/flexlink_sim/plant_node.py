@@ -74,7 +74,7 @@ from flexlink_sim.node_support import (
     run_nodes,
     validate_parameters,
 )
-from flexlink_sim.tick import to_stamp
+from flexlink_sim.tick import EPISODE_COUNTERS, EpisodeStats, to_stamp
 
 __all__ = ["CONTINUOUS_REFUSAL", "PLANT_PARAMS", "PlantNode", "main"]
 
@@ -298,7 +298,7 @@ class PlantNode(Node):
             "limit_hits": 0,
         }
         self.limit_state = (False, False)
-        self.last_stats: dict[str, Any] = {}
+        self.last_stats: EpisodeStats | None = None
         self.scheduling = "normal"  # of the last realtime episode's tick loop
         self._resend_cache: dict[int, tuple[Any, ...]] = {}
         # One message object per topic, refilled every tick (cheaper than building new ones).
@@ -628,7 +628,8 @@ class PlantNode(Node):
     def run_episode(self, n_ticks: int, *, wait_for_drive: bool = True) -> dict[str, Any]:
         """Run ticks 0..n_ticks-1 from the reset state; return the episode statistics.
 
-        The statistics (also the JSON message of ``run_episode``): ``success``, ``reason``,
+        The statistics (:meth:`flexlink_sim.tick.EpisodeStats.as_dict`, kept as ``last_stats``;
+        also the JSON message of ``run_episode``): ``success``, ``reason``,
         ``ticks``, ``late_ticks`` (drive not the answer to the previous tick), ``overrun_ticks``
         (woken later than ``late_threshold_s``), ``resends`` (lockstep), ``wall_time_s``,
         ``dt_s``, ``mode``, and ``lateness_us``, ``period_jitter_us``, ``loop_latency_us``
@@ -672,35 +673,33 @@ class PlantNode(Node):
         wall = time.perf_counter() - t_start
         n = min(ticks, cap)
         wake = self.lateness[:n]
-        stats: dict[str, Any] = {
-            "success": reason == "",
-            "reason": reason,
-            "mode": self.mode,
-            "dt_s": self.dt_s,
-            "ticks": ticks,
-            "wall_time_s": wall,
-            "speed_x_realtime": (ticks * self.dt_s / wall) if wall > 0 else math.nan,
-            "scheduling": self.scheduling if self.mode == "realtime" else "normal",
-        }
-        for key in (
-            "late_ticks",
-            "overrun_ticks",
-            "resends",
-            "rejected_drives",
-            "stale_drives",
-            "foreign_drives",
-            "other_graph_drives",
-            "limit_ticks",
-            "limit_hits",
-        ):
-            stats[key] = self.counters[key] - before[key]
-        stats["lateness_us"] = percentiles_us(wake)
-        stats["period_jitter_us"] = percentiles_us(np.abs(np.diff(wake)))
-        stats["loop_latency_us"] = percentiles_us(self.loop_latency[:n])
+        d = {key: self.counters[key] - before[key] for key in EPISODE_COUNTERS}
+        stats = EpisodeStats(
+            success=reason == "",
+            reason=reason,
+            mode=self.mode,
+            dt_s=self.dt_s,
+            ticks=ticks,
+            wall_time_s=wall,
+            speed_x_realtime=(ticks * self.dt_s / wall) if wall > 0 else math.nan,
+            scheduling=self.scheduling if self.mode == "realtime" else "normal",
+            late_ticks=d["late_ticks"],
+            overrun_ticks=d["overrun_ticks"],
+            resends=d["resends"],
+            rejected_drives=d["rejected_drives"],
+            stale_drives=d["stale_drives"],
+            foreign_drives=d["foreign_drives"],
+            other_graph_drives=d["other_graph_drives"],
+            limit_ticks=d["limit_ticks"],
+            limit_hits=d["limit_hits"],
+            lateness_us=percentiles_us(wake),
+            period_jitter_us=percentiles_us(np.abs(np.diff(wake))),
+            loop_latency_us=percentiles_us(self.loop_latency[:n]),
+        )
         self.last_stats = stats
         if reason:
             self.get_logger().error(f"episode ended early at tick {ticks}: {reason}")
-        return stats
+        return stats.as_dict()
 
     def _lockstep(self, rt: NodeRuntime, n_ticks: int) -> tuple[int, str]:
         depth = int(self.values["lockstep_pipeline"])
@@ -798,10 +797,14 @@ class PlantNode(Node):
                 "limit_high": self.limit_state[1],
             }
         )
-        for key in ("lateness_us", "loop_latency_us", "period_jitter_us"):
-            if key in s:
+        if s is not None:
+            for key, pct in (
+                ("lateness_us", s.lateness_us),
+                ("loop_latency_us", s.loop_latency_us),
+                ("period_jitter_us", s.period_jitter_us),
+            ):
                 for stat in ("p50", "p99", "max"):
-                    values[f"last_episode_{key}_{stat}"] = f"{s[key][stat]:.1f}"
+                    values[f"last_episode_{key}_{stat}"] = f"{pct[stat]:.1f}"
         level = DiagnosticStatus.OK
         message = "episode running" if self.running else "idle"
         if any(self.limit_state):

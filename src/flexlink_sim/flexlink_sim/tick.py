@@ -11,7 +11,8 @@ The pair identifies a tick across episodes and resends:
 - an **answer cache** (:class:`AnswerCache`) keeps the answers of the last few ticks by key, so a
   repeated tick is answered again without stepping a filter or a model twice;
 - the **new-episode rule** (:func:`starts_episode`, :class:`EpisodeTracker`), the one the
-  controller and the amplifier apply to the ticks they answer.
+  controller and the amplifier apply to the ticks they answer;
+- the **episode statistics** the plant answers ``run_episode`` with (:class:`EpisodeStats`).
 
 The nodes (``controller_node``, ``amplifier_node``, ``plant_node``) only map messages onto these.
 """
@@ -20,12 +21,15 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass
 from typing import Any, Generic, Protocol, TypeVar
 
 __all__ = [
+    "EPISODE_COUNTERS",
     "NS_PER_S",
     "TIME_SEC_RANGE",
     "AnswerCache",
+    "EpisodeStats",
     "EpisodeTracker",
     "StampLike",
     "TickError",
@@ -240,3 +244,78 @@ class EpisodeTracker:
         new = self.starts_episode(tick, stamp_ns)
         self.answered(tick, stamp_ns)
         return new
+
+
+#: The plant's counters an episode reports as its own increments (:class:`EpisodeStats`).
+EPISODE_COUNTERS = (
+    "late_ticks",
+    "overrun_ticks",
+    "resends",
+    "rejected_drives",
+    "stale_drives",
+    "foreign_drives",
+    "other_graph_drives",
+    "limit_ticks",
+    "limit_hits",
+)
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """The statistics of one plant episode: the JSON message of ``run_episode`` (:meth:`as_dict`).
+
+    The JSON keys are the field names, in this order (a contract: ``flexlink_bringup.episode``
+    and the tuner's graph backend read them, e.g. ``other_graph_drives``).
+
+    Attributes
+    ----------
+    success : bool
+        The episode ran all its ticks.
+    reason : str
+        Why it ended early ("" on success).
+    mode : str
+        ``lockstep`` or ``realtime``.
+    dt_s : float
+        Tick period [s].
+    ticks : int
+        Ticks run.
+    wall_time_s : float
+        Wall time of the tick loop [s].
+    speed_x_realtime : float
+        ``ticks * dt_s / wall_time_s`` (NaN for a zero wall time).
+    scheduling : str
+        ``SCHED_FIFO <priority>`` or ``normal`` (lockstep: always ``normal``).
+    late_ticks, overrun_ticks, resends, rejected_drives, stale_drives : int
+        Increments of the plant's counters of these names over the episode
+        (:data:`EPISODE_COUNTERS`, docs/plant-interface.md).
+    foreign_drives, other_graph_drives, limit_ticks, limit_hits : int
+        Likewise.
+    lateness_us, period_jitter_us, loop_latency_us : dict
+        ``{"p50", "p99", "max"}`` [us] and ``"n"`` (samples) of the wake-up lateness, the
+        period jitter and the loop latency (``flexlink_sim.node_support.percentiles_us``).
+    """
+
+    success: bool
+    reason: str
+    mode: str
+    dt_s: float
+    ticks: int
+    wall_time_s: float
+    speed_x_realtime: float
+    scheduling: str
+    late_ticks: int
+    overrun_ticks: int
+    resends: int
+    rejected_drives: int
+    stale_drives: int
+    foreign_drives: int
+    other_graph_drives: int
+    limit_ticks: int
+    limit_hits: int
+    lateness_us: dict[str, float]
+    period_jitter_us: dict[str, float]
+    loop_latency_us: dict[str, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the statistics as the ``run_episode`` JSON object (fields in order, copied)."""
+        return asdict(self)
