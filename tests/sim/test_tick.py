@@ -16,6 +16,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from flexlink_sim.tick import (
     EPISODE_COUNTERS,
     NS_PER_S,
+    RESEND_WINDOW_TICKS,
     AnswerCache,
     EpisodeStats,
     EpisodeTracker,
@@ -161,37 +162,54 @@ MS = 1_000_000  # one 1 kHz tick [ns]
 
 
 @pytest.mark.parametrize(
-    ("tick", "stamp", "last_tick", "last_stamp", "new"),
+    ("tick", "stamp", "last_tick", "last_stamp", "start", "new"),
     [
-        pytest.param(0, 0, -1, None, True, id="first tick 0"),
-        pytest.param(5, 5 * MS, -1, None, False, id="first tick joins a running episode"),
-        pytest.param(1, 1 * MS, 0, 0, False, id="next tick"),
-        pytest.param(0, 0, 0, 0, False, id="tick 0 resent, same stamp"),
-        pytest.param(0, 0, 3, 3 * MS, False, id="tick 0 resent after tick 3"),
-        pytest.param(0, 100 * MS, 99, 99 * MS, True, id="new episode: tick 0, later stamp"),
-        pytest.param(3, 103 * MS, 99, 99 * MS, True, id="lower tick, later stamp (tick 0 lost)"),
-        pytest.param(3, 3 * MS, 4, 4 * MS, False, id="lower tick, older stamp: late message"),
-        pytest.param(0, 0, 4, 4 * MS, False, id="tick 0, older stamp: late message"),
-        pytest.param(7, 7 * MS, 4, 4 * MS, False, id="a tick skipped"),
-        pytest.param(4, 5 * MS, 4, 4 * MS, False, id="same tick, later stamp"),
+        pytest.param(0, 0, -1, None, None, True, id="first tick 0"),
+        pytest.param(5, 5 * MS, -1, None, None, False, id="first tick 5 joins its episode"),
+        pytest.param(1, 1 * MS, 0, 0, 0, False, id="next tick"),
+        pytest.param(7, 7 * MS, 4, 4 * MS, 0, False, id="a tick skipped"),
+        pytest.param(0, 0, 0, 0, 0, False, id="tick 0 resent, same stamp"),
+        pytest.param(0, 0, 3, 3 * MS, 0, False, id="tick 0 resent after tick 3"),
+        pytest.param(0, 0, 7, 7 * MS, 0, False, id="tick 0 resent after tick 7"),
+        pytest.param(0, 0, 8, 8 * MS, 0, True, id="tick 0 repeated after tick 8: starts over"),
+        pytest.param(0, 0, 999, 999 * MS, 0, True, id="replay loop: the same tick 0 again"),
+        pytest.param(0, 100 * MS, 99, 99 * MS, 0, True, id="new episode: tick 0, later stamp"),
+        pytest.param(3, 103 * MS, 99, 99 * MS, 0, True, id="lower tick, later stamp"),
+        pytest.param(3, 3 * MS, 4, 4 * MS, 0, False, id="lower tick, older stamp: late"),
+        pytest.param(3, 3 * MS, 4, 4 * MS, None, False, id="late, in a joined episode"),
+        pytest.param(0, 0, 999, 2999 * MS, 2000 * MS, True, id="tick 0, stamps ran back"),
+        pytest.param(0, 2000 * MS, 5, 5 * MS, None, True, id="tick 0 of a joined episode"),
+        pytest.param(4, 5 * MS, 4, 4 * MS, 0, False, id="same tick, later stamp"),
     ],
 )
 def test_starts_episode(
-    tick: int, stamp: int, last_tick: int, last_stamp: int | None, new: bool
+    tick: int, stamp: int, last_tick: int, last_stamp: int | None, start: int | None, new: bool
 ) -> None:
-    assert starts_episode(tick, stamp, last_tick, last_stamp) is new
+    assert starts_episode(tick, stamp, last_tick, last_stamp, start) is new
+
+
+def test_tracker_states_of_the_table() -> None:
+    # the tracker reaches the table's states through answered() and applies the same rule
     tracker = EpisodeTracker()
-    if last_stamp is not None:
-        tracker.answered(last_tick, last_stamp)
-    assert tracker.starts_episode(tick, stamp) is new
+    assert (tracker.last_tick, tracker.last_stamp_ns, tracker.start_stamp_ns) == (-1, None, None)
+    assert tracker.starts_episode(0, 0)
+    assert not tracker.starts_episode(5, 5 * MS)
+    tracker.answered(5, 5 * MS)  # joined at tick 5
+    assert (tracker.last_tick, tracker.last_stamp_ns, tracker.start_stamp_ns) == (5, 5 * MS, None)
+    assert not tracker.starts_episode(3, 3 * MS)
+    assert tracker.starts_episode(0, 2000 * MS)
+    tracker.answered(0, 2000 * MS)
+    state = (tracker.last_tick, tracker.last_stamp_ns, tracker.start_stamp_ns)
+    assert state == (0, 2000 * MS, 2000 * MS)
+    assert not tracker.starts_episode(0, 2000 * MS)
 
 
 def test_tracker_two_episodes_with_resends_and_a_late_message() -> None:
     tracker = EpisodeTracker()
-    assert (tracker.last_tick, tracker.last_stamp_ns) == (-1, None)
     seen = [tracker.observe(j, j * MS) for j in range(4)]
     assert seen == [True, False, False, False]
     assert tracker.observe(0, 0) is False  # tick 0 resent
+    assert tracker.observe(2, 2 * MS) is False  # tick 2 resent
     assert (tracker.last_tick, tracker.last_stamp_ns) == (3, 3 * MS)  # not pulled back
     # episode 2 starts at 10 ms; a straggler of episode 1 (tick 2) comes after its tick 1
     assert tracker.observe(0, 10 * MS) is True
@@ -199,6 +217,11 @@ def test_tracker_two_episodes_with_resends_and_a_late_message() -> None:
     assert tracker.observe(2, 2 * MS) is False
     assert (tracker.last_tick, tracker.last_stamp_ns) == (1, 11 * MS)
     assert tracker.observe(2, 12 * MS) is False  # the next tick, not a new episode
+    # realtime: the readings of tick 3 complete after those of tick 4
+    assert tracker.observe(4, 14 * MS) is False
+    assert tracker.observe(3, 13 * MS) is False
+    assert tracker.observe(5, 15 * MS) is False
+    assert tracker.start_stamp_ns == 10 * MS
 
 
 def test_tracker_late_straggler_does_not_make_the_next_tick_an_episode() -> None:
@@ -212,6 +235,21 @@ def test_tracker_late_straggler_does_not_make_the_next_tick_an_episode() -> None
     assert tracker.starts_episode(4, 1004 * MS) is False
 
 
+def test_tracker_replay_loop_starts_over() -> None:
+    # flexlink replay with loop: the same stamps again; each pass is an episode, its ticks follow
+    tracker = EpisodeTracker()
+    for _ in range(3):
+        assert tracker.observe(0, 500 * MS) is True
+        for j in range(1, RESEND_WINDOW_TICKS + 2):
+            assert tracker.follows(j, (500 + j) * MS)
+            assert tracker.observe(j, (500 + j) * MS) is False
+
+
+def test_resend_window_is_a_parameter() -> None:
+    assert starts_episode(0, 0, 3, 3 * MS, 0, resend_window=3)
+    assert not starts_episode(0, 0, 2, 2 * MS, 0, resend_window=3)
+
+
 def test_follows() -> None:
     tracker = EpisodeTracker()
     assert tracker.follows(0, 0)
@@ -221,7 +259,7 @@ def test_follows() -> None:
     assert not tracker.follows(1, 0)  # same stamp as the answered tick 0: not after it
     assert not tracker.follows(2, 2 * MS)
     tracker.answered(1, MS)
-    tracker.answered(0, 0)  # a late tick 0 answered again: the reference stays at tick 1
+    tracker.answered(0, 0)  # tick 0 resent and answered again: the reference stays at tick 1
     assert tracker.follows(2, 2 * MS)
 
 

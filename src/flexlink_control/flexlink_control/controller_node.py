@@ -17,10 +17,11 @@ angle and the strain-gauge tip deflection of the same tick.
   stamp) have arrived; readings of two ticks may be in flight at once (lockstep pipeline).
   A repeated tick (the lockstep plant republishes when a message was lost) is answered from a
   cache keyed by (tick, stamp): the filters are stepped once per tick, never twice.
-- Tick 0 or a tick lower than the newest answered, either stamped later than that one,
-  starts a new episode (:func:`flexlink_sim.tick.starts_episode`, the amplifier's rule too;
-  stamps never run backwards: sim time carries on across episodes; a tick 0 resent with its
-  stamp or a late message does not restart the episode): the filters are reset
+- A new episode (:func:`flexlink_sim.tick.starts_episode`, the amplifier's rule too) starts at
+  tick 0, unless it is this episode's tick 0 resent with its stamp, or at a tick lower than
+  the newest answered with a later stamp (its tick 0 was lost); a late message (an older
+  stamp) starts none. Sim time carries on across episodes, so the stamps tell: the filters
+  are reset
   to rest at that tick's encoder angle and zero deflection (the episode starts at rest,
   undeflected; no derivative kick), exactly as :func:`flexlink_control.episode.simulate_episode`.
 - The gains of either law and ``theta_d`` are dynamic parameters with ranges: a change takes

@@ -23,10 +23,10 @@ to zero, a fault drive is published and the fault latches.
 
 A repeated tick (same tick and stamp, :class:`flexlink_sim.tick.AnswerCache` of the last 8
 normal answers) gets the same drive without stepping the model. A command that starts a new
-episode by :func:`flexlink_sim.tick.starts_episode` (the controller's rule: tick 0 or a tick
-below the newest command's, stamped later than it) zeroes the thermal state, as
-:func:`flexlink_control.episode.simulate_episode` does; a tick 0 resent with its stamp, or a late
-command with an older stamp, does not.
+episode by :func:`flexlink_sim.tick.starts_episode` (the controller's rule: tick 0, unless it is
+this episode's tick 0 resent with its stamp, or a tick below the newest command's with a later
+stamp) zeroes the thermal state, as :func:`flexlink_control.episode.simulate_episode` does; a
+late command (an older stamp, e.g. reordered in realtime) does not.
 """
 
 from __future__ import annotations

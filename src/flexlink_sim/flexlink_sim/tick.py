@@ -27,6 +27,7 @@ from typing import Any, Generic, Protocol, TypeVar
 __all__ = [
     "EPISODE_COUNTERS",
     "NS_PER_S",
+    "RESEND_WINDOW_TICKS",
     "TIME_SEC_RANGE",
     "AnswerCache",
     "EpisodeStats",
@@ -47,6 +48,11 @@ NS_PER_S = 1_000_000_000
 
 #: A tick's identity: ``(tick index, stamp [ns])``.
 TickKey = tuple[int, int]
+
+#: How many ticks past its tick 0 an episode can still see that tick 0 resent with its stamp
+#: (:func:`starts_episode`): the lockstep plant resends only the tick it waits for, at most
+#: ``lockstep_pipeline`` (1 or 2) ticks ahead; 8 is the nodes' answer caches' bound.
+RESEND_WINDOW_TICKS = 8
 
 #: The seconds a ``builtin_interfaces/Time`` holds (int32) [s].
 TIME_SEC_RANGE = range(-(2**31), 2**31)
@@ -177,56 +183,81 @@ class AnswerCache(Generic[T]):
         return iter(self._items)
 
 
-def starts_episode(tick: int, stamp_ns: int, last_tick: int, last_stamp_ns: int | None) -> bool:
+def starts_episode(
+    tick: int,
+    stamp_ns: int,
+    last_tick: int,
+    last_stamp_ns: int | None,
+    start_stamp_ns: int | None,
+    *,
+    resend_window: int = RESEND_WINDOW_TICKS,
+) -> bool:
     """Tell whether tick ``tick`` stamped ``stamp_ns`` [ns] starts a new episode.
 
-    The one rule of the controller and the amplifier: a tick starts an episode when its stamp
-    is later than that of the newest tick answered (``last_tick``, ``last_stamp_ns``; None:
-    nothing answered yet) and it is tick 0 or a tick lower than ``last_tick``::
+    The one rule of the controller and the amplifier, on the newest tick answered
+    (``last_tick``, ``last_stamp_ns``; -1 and None: nothing answered yet) and the stamp of the
+    tick 0 that started the current episode (``start_stamp_ns``; None: the episode was joined
+    after its tick 0, or nothing answered yet)::
 
-        stamp_ns > last_stamp_ns and (tick == 0 or tick < last_tick)
+        tick == 0 and not (stamp_ns == start_stamp_ns and last_tick < resend_window)
+        or 0 < tick < last_tick and stamp_ns > last_stamp_ns
 
-    Why the stamp condition (stamps never run backwards: the lockstep plant's sim time carries
-    on across episodes, the realtime plant stamps wall time):
+    Stamps identify a tick (the lockstep plant's sim time carries on across episodes, the
+    realtime plant stamps wall time), so:
 
-    - a tick 0 resent with the same stamp (the lockstep plant resends an unanswered tick; the
-      answer cache normally catches it, but not one answered while the amplifier was disabled
-      or faulted, nor one already evicted) is the same episode. Restarting on it would reset the
-      controller's filters and zero the amplifier's thermal (I^2 t) state a second time, after
-      tick 0 had already stepped them: the next ticks would not be those of the offline
-      :func:`flexlink_control.episode.simulate_episode`.
-    - a lower tick with an older stamp is a late message (realtime reordering, or a straggler
-      of the previous episode), not a new episode. The amplifier's old rule (``tick == 0 or
-      tick < last``) zeroed its thermal state on such a message in the middle of an episode, so
-      a motor near its continuous-current limit was let off its I^2 t budget by a late packet.
-    - a lower tick with a later stamp is a new episode even when its tick 0 was lost (the
-      graph then joins it where it is).
-
-    A plant restarted with its sim time back at 0 while the controller and amplifier run on
-    does not start an episode by this rule; the graph is started and stopped as a whole
-    (``flexlink up``, the launch files), and the strict controller needs rising stamps anyway.
+    - **a tick 0 resent with its stamp** (the lockstep plant resends tick j while it waits for
+      drive j, at most ``lockstep_pipeline`` ticks ahead) is the same episode. The answer
+      caches catch most resends, but not one the amplifier answered while disabled or faulted:
+      restarting on it zeroed the amplifier's thermal (I^2 t) state, and would reset the
+      controller's filters, a second time after tick 0 had stepped them, so the next ticks were
+      no longer those of the offline :func:`flexlink_control.episode.simulate_episode`.
+    - **a tick 0 with another stamp** is a new episode, later (the next episode) or earlier:
+      stamps run backwards only when their source starts over (a plant restarted under running
+      nodes), and that is a new episode too. So is tick 0 **with the episode's own stamp once
+      the episode has gone past** ``resend_window`` ticks: no plant resends that far back, but
+      ``flexlink replay --loop`` starts the same bag, stamps and all, over (the nodes
+      reset there as they always did: their caches no longer held tick 0).
+    - **a lower tick with a later stamp** is a new episode whose tick 0 was lost (the node
+      joins it where it is).
+    - **a lower tick with an older stamp is a late message** (in realtime the two readings of
+      tick j can complete after those of tick j+1; a straggler of the previous episode), not
+      an episode. The amplifier's old rule (``tick == 0 or tick < last``) zeroed its thermal
+      state on such a command in the middle of an episode, letting a motor near its
+      continuous-current limit off its I^2 t budget.
     """
-    if last_stamp_ns is not None and stamp_ns <= last_stamp_ns:
-        return False
-    return tick == 0 or tick < last_tick
+    if tick == 0:
+        return stamp_ns != start_stamp_ns or last_tick >= resend_window
+    return last_stamp_ns is not None and stamp_ns > last_stamp_ns and tick < last_tick
 
 
 class EpisodeTracker:
-    """The newest tick answered and the :func:`starts_episode` rule on it.
+    """The newest tick answered, the current episode's tick-0 stamp, and :func:`starts_episode`.
 
-    ``last_tick`` is -1 and ``last_stamp_ns`` None until a tick is answered. :meth:`answered`
-    moves them only forward in time: a late message (an older stamp) answered by a realtime
-    node does not pull the reference back (else the next tick of the current episode, lower
-    than a straggler's tick and later than its stamp, would look like a new episode).
+    Attributes
+    ----------
+    last_tick : int
+        The newest tick answered (-1: none yet).
+    last_stamp_ns : int or None
+        Its stamp [ns] (None: none yet).
+    start_stamp_ns : int or None
+        The stamp [ns] of the tick 0 that started the current episode (None: joined later).
+
+    :meth:`answered` moves the reference forward in time only, or to the tick that starts an
+    episode: a late message answered by a realtime node does not pull it back (else the next
+    tick of the current episode, lower than a straggler's tick and later than its stamp, would
+    look like a new episode).
     """
 
     def __init__(self) -> None:
         self.last_tick = -1
         self.last_stamp_ns: int | None = None
+        self.start_stamp_ns: int | None = None
 
     def starts_episode(self, tick: int, stamp_ns: int) -> bool:
         """Tell whether tick ``tick`` stamped ``stamp_ns`` [ns] starts a new episode."""
-        return starts_episode(tick, stamp_ns, self.last_tick, self.last_stamp_ns)
+        return starts_episode(
+            tick, stamp_ns, self.last_tick, self.last_stamp_ns, self.start_stamp_ns
+        )
 
     def follows(self, tick: int, stamp_ns: int) -> bool:
         """Tell whether ``tick`` is the one after the newest answered, with a later stamp."""
@@ -235,9 +266,12 @@ class EpisodeTracker:
 
     def answered(self, tick: int, stamp_ns: int) -> None:
         """Record that tick ``tick`` stamped ``stamp_ns`` [ns] was answered."""
-        if self.last_stamp_ns is None or stamp_ns > self.last_stamp_ns:
-            self.last_tick = tick
-            self.last_stamp_ns = stamp_ns
+        if self.starts_episode(tick, stamp_ns):
+            self.start_stamp_ns = stamp_ns if tick == 0 else None
+        elif self.last_stamp_ns is not None and stamp_ns <= self.last_stamp_ns:
+            return  # a late message (or a resend): the reference stays
+        self.last_tick = tick
+        self.last_stamp_ns = stamp_ns
 
     def observe(self, tick: int, stamp_ns: int) -> bool:
         """Answer tick ``tick`` (:meth:`answered`); return whether it starts a new episode."""
