@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from flexlink_sim.tick import stamp_ns
 from numpy.typing import NDArray
 
 from flexlink_ident.errors import DataError
@@ -338,7 +339,7 @@ def load_bag(path: str | Path) -> IdentData:
         drv_ns: list[int] = []
         for message, msg in reader.decoded([enc_t, sg_t, dr_t]):
             if message.topic == enc_t:
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                stamp = stamp_ns(msg.header.stamp)
                 enc.append((int(msg.tick), stamp, float(msg.angle_rad)))
             elif message.topic == sg_t:
                 tick, stamp = read_tick(message.data)
