@@ -308,3 +308,18 @@ def test_episode_stats_is_frozen_and_as_dict_a_copy() -> None:
         stats.ticks = 3  # type: ignore[misc]
     stats.as_dict()["lateness_us"]["p50"] = -1.0
     assert stats.lateness_us["p50"] == 12.5
+
+
+def test_is_late() -> None:
+    tracker = EpisodeTracker()
+    assert not tracker.is_late(5, 5 * MS)  # nothing answered yet
+    for j in range(10):
+        tracker.observe(j, j * MS)
+    assert tracker.is_late(3, 3 * MS)  # a lower tick, an older stamp
+    assert not tracker.is_late(9, 9 * MS)  # the newest again: not older
+    assert not tracker.is_late(10, 10 * MS)  # the next tick
+    assert not tracker.is_late(0, 20 * MS)  # the next episode
+    assert not tracker.is_late(3, 20 * MS)  # an episode joined after its tick 0
+    assert not tracker.is_late(0, 0)  # tick 0 resent past the window: starts over (replay loop)
+    tracker.observe(3, 3 * MS)
+    assert (tracker.last_tick, tracker.last_stamp_ns) == (9, 9 * MS)  # not pulled back

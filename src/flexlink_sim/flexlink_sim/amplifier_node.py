@@ -25,8 +25,11 @@ A repeated tick (same tick and stamp, :class:`flexlink_sim.tick.AnswerCache` of 
 normal answers) gets the same drive without stepping the model. A command that starts a new
 episode by :func:`flexlink_sim.tick.starts_episode` (the controller's rule: tick 0, unless it is
 this episode's tick 0 resent with its stamp, or a tick below the newest command's with a later
-stamp) zeroes the thermal state, as :func:`flexlink_control.episode.simulate_episode` does; a
-late command (an older stamp, e.g. reordered in realtime) does not.
+stamp) zeroes the thermal state, as :func:`flexlink_control.episode.simulate_episode` does. A
+late command (:meth:`flexlink_sim.tick.EpisodeTracker.is_late`: an older stamp than the newest,
+reordered in realtime or a resend whose answer left the cache) is answered, counted
+(``late_commands``), and neither steps nor zeroes the thermal state nor re-arms the watchdog: the
+plant does not apply a drive older than its newest (``stale_drives``).
 """
 
 from __future__ import annotations
@@ -179,6 +182,7 @@ class AmplifierNode(Node):
             "enables": 0,
             "other_graph_commands": 0,
             "episode_ends": 0,
+            "late_commands": 0,
         }
         self.pub_drive = self.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -257,10 +261,14 @@ class AmplifierNode(Node):
         if cached is not None and not self.fault and self.enabled:
             self._publish(*cached)  # a repeated tick: same drive, model not stepped
             return
+        late = self.episode.is_late(*key)
         if self.episode.observe(*key):
             self.amp.reset()  # a new episode: thermal state zeroed, as simulate_episode does
-        self.last_tick = tick
-        self.last_stamp = msg.header.stamp
+        if late:
+            self.counters["late_commands"] += 1
+        else:
+            self.last_tick = tick
+            self.last_stamp = msg.header.stamp
         self.counters["commands"] += 1
         u = float(msg.voltage_v)
         if not self.enabled:
@@ -293,14 +301,25 @@ class AmplifierNode(Node):
             return
         self.watchdog.feed(self._now_s())
         self._wd_timer.reset()  # the check comes one timeout after the newest command
-        if self.end_tick is not None and tick >= self.end_tick:
+        if late:
+            pass  # arming follows the newest command: a straggler re-arms nothing
+        elif self.end_tick is not None and tick >= self.end_tick:
             if self.armed:
                 self.counters["episode_ends"] += 1
             self.armed = False  # the episode's last tick: its commands end here, no fault
         else:
             self.armed = True
         # u is finite and within the limit (checked above): the library's lean path
-        value, saturated = self.amp.drive_one(u)
+        if late:
+            # Answered (a plant may wait on it), but the thermal (I^2 t) state is not stepped:
+            # the plant has a newer drive and does not apply this one (stale), and a resend
+            # whose first answer fell out of the cache was stepped then. simulate_episode
+            # steps every tick once; so does the graph.
+            thermal = self.amp.thermal_a2.copy()
+            value, saturated = self.amp.drive_one(u)
+            self.amp.thermal_a2[:] = thermal
+        else:
+            value, saturated = self.amp.drive_one(u)
         if saturated:
             self.counters["saturated"] += 1
         current, voltage = (

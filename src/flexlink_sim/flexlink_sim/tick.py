@@ -259,6 +259,17 @@ class EpisodeTracker:
             tick, stamp_ns, self.last_tick, self.last_stamp_ns, self.start_stamp_ns
         )
 
+    def is_late(self, tick: int, stamp_ns: int) -> bool:
+        """Tell whether ``tick`` stamped ``stamp_ns`` [ns] is a late message of this episode.
+
+        Late: no new episode, and a stamp older than the newest answered. Every node of a graph
+        is newest-wins (the plant counts an older drive as stale and does not apply it), so a
+        late message changes no state that a later one has moved on from.
+        """
+        if self.last_stamp_ns is None or self.starts_episode(tick, stamp_ns):
+            return False
+        return stamp_ns < self.last_stamp_ns
+
     def follows(self, tick: int, stamp_ns: int) -> bool:
         """Tell whether ``tick`` is the one after the newest answered, with a later stamp."""
         later = self.last_stamp_ns is None or stamp_ns > self.last_stamp_ns
