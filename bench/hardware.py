@@ -1,7 +1,7 @@
 """Cost of one driver tick on the sim board next to the sim plant's physics (prints JSON).
 
-Both sides do one period's work, side by side in one run: the sim board path is ArmIO.read
-(encoder, ADC, limit lines, checks), ArmIO.write_current (DAC), SimBackend.advance (amplifier +
+Both sides do one period's work, side by side in one run: the sim board path is BoardIO.read
+(encoder, ADC, limit lines, checks), BoardIO.write_current (DAC), SimBackend.advance (amplifier +
 Plant.step + sampling); the graph path is Amplifier.apply + Plant.sense + Plant.truth +
 Plant.step, what the amplifier and plant nodes call per tick (the sim board emulates both).
 Target: the driver's I/O stays within 2x that physics, so that the driver keeps 1 kHz wherever
@@ -14,7 +14,7 @@ import json
 import time
 
 import numpy as np
-from flexlink_hardware.driver_core import ArmIO, DriverSettings
+from flexlink_hardware.driver_core import BoardIO, DriverSettings
 from flexlink_hardware.sim_backend import SimBackend
 from flexlink_sim.amplifier import Amplifier
 from flexlink_sim.params import load_preset
@@ -26,7 +26,7 @@ params = load_preset("link1")
 
 def driver_tick_s() -> float:
     board = SimBackend(params, 1e-3, noise_seed=0)
-    io = ArmIO(board, DriverSettings.from_params(params, 1e-3))
+    io = BoardIO(board, DriverSettings.from_params(params, 1e-3))
     io.connect()
     io.enable()
     t0 = time.perf_counter()

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from flexlink_hardware.board import Q8_ADC, Q8_DAC, BoardBackend, BoardError, wrap_counts
-from flexlink_hardware.driver_core import ArmIO, DriverError, DriverSettings
+from flexlink_hardware.driver_core import BoardIO, DriverError, DriverSettings
 from flexlink_hardware.motion import LimitHoming, MoveSettings
 from flexlink_hardware.quanser_backend import QuanserBackend, quanser_available
 from flexlink_hardware.sim_backend import SimBackend
@@ -16,9 +16,9 @@ from flexlink_sim.params import load_preset
 PARAMS = load_preset("link1")
 
 
-def _io(**kw) -> tuple[SimBackend, ArmIO]:
+def _io(**kw) -> tuple[SimBackend, BoardIO]:
     board = SimBackend(PARAMS, 1e-3, **kw)
-    io = ArmIO(board, DriverSettings.from_params(PARAMS, 1e-3))
+    io = BoardIO(board, DriverSettings.from_params(PARAMS, 1e-3))
     io.connect()
     return board, io
 

@@ -34,7 +34,7 @@ from flexlink_hardware.board import (
 )
 from flexlink_sim import sensors
 
-__all__ = ["ArmIO", "DriverError", "DriverSettings", "Reading"]
+__all__ = ["BoardIO", "DriverError", "DriverSettings", "Reading"]
 
 
 class DriverError(RuntimeError):
@@ -129,7 +129,7 @@ class Reading:
     limit_high: bool
 
 
-class ArmIO:
+class BoardIO:
     """Read/write cycle and safety rules of the arm on one board.
 
     Parameters

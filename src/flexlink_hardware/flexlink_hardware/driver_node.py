@@ -4,7 +4,7 @@ It is the simulated plant node with the physics swapped for a board: it subclass
 :class:`flexlink_sim.plant_node.PlantNode` and reuses its tick loops (realtime deadlines,
 lockstep with resends), drive latching, episode statistics and services, and replaces only the
 three places where the plant touches the arm: sampling (encoder counts, strain-gauge ADC, limit
-lines through :class:`~flexlink_hardware.driver_core.ArmIO`), advancing (DAC volts = drive current
+lines through :class:`~flexlink_hardware.driver_core.BoardIO`), advancing (DAC volts = drive current
 / 0.5 A/V, then one period of the emulated arm on the ``sim`` board) and reset (on the arm: move
 the hub to the initial angle and wait until it is still). It publishes ``encoder``,
 ``strain_gauge`` and ``joint_states`` (no ``ground_truth``) and ``/diagnostics``.
@@ -43,7 +43,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from flexlink_hardware.board import BoardBackend, BoardError, BoardWiring
-from flexlink_hardware.driver_core import ArmIO, DriverError, DriverSettings, Reading
+from flexlink_hardware.driver_core import BoardIO, DriverError, DriverSettings, Reading
 from flexlink_hardware.motion import HubMove, LimitHoming, MoveSettings
 from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
@@ -170,7 +170,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
     """The arm through a data-acquisition board, on the plant's topics and services."""
 
     def __init__(self, name: str = "driver", **kwargs: Any) -> None:
-        self.io: ArmIO | None = None
+        self.io: BoardIO | None = None
         self.last_board: BoardBackend | None = None  # kept for diagnostics after a fault
         self.fault = ""
         self.reading: Reading | None = None
@@ -300,7 +300,7 @@ class DriverNode(LifecycleNodeMixin, PlantNode):
         """Connect the board (outputs safe) and calibrate the strain-gauge offset."""
         try:
             board = self._make_board()
-            io = ArmIO(board, self.settings)
+            io = BoardIO(board, self.settings)
             io.connect()
             deadline = [time.perf_counter()]
             offset = io.calibrate_strain_offset(
