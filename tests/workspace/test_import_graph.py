@@ -53,31 +53,9 @@ ROS_LAYER = {
 }
 
 #: Known private-name violations: (module, what ``_violations`` reports) -> reason. Each one must
-#: still occur (the test fails on a stale entry: delete it with its fix). All of them are the
-#: driver node built as a subclass of the plant node; the ArmNode over an ArmIO (issue 15)
-#: replaces that inheritance with a public protocol.
-_ARMNODE = "issue 15: ArmNode/ArmIO refactor pending"
-PRIVATE_ALLOWED: dict[tuple[str, str], str] = {
-    **{
-        ("flexlink_hardware.driver_node", f"DriverNode {how} PlantNode's private {name}"): _ARMNODE
-        for how, name in [
-            # the six tick/episode hooks (and the diagnostics) the driver replaces
-            ("overrides", "_build_physics"),
-            ("overrides", "_sample_and_publish"),
-            ("overrides", "_publish"),
-            ("overrides", "_advance"),
-            ("overrides", "_on_reset"),
-            ("overrides", "_run_continuous"),
-            ("overrides", "_publish_diagnostics"),
-            # the plant node's state and helpers it reaches into
-            ("uses", "_resend_cache"),
-            ("uses", "_header_stamp"),
-            ("uses", "_now_ns_for_tick"),
-            ("uses", "_next_episode_start_ns"),  # the reset setpoint stamp in its _on_reset copy
-            ("uses", "_on_run"),
-        ]
-    },
-}
+#: still occur (the test fails on a stale entry: delete it with its fix). None today: the driver
+#: is an ArmNode over a BoardArmIO through public hooks (issue 15).
+PRIVATE_ALLOWED: dict[tuple[str, str], str] = {}
 
 
 @dataclass
@@ -353,7 +331,7 @@ def test_the_private_name_check_sees_each_kind_of_violation(tmp_path: Path) -> N
         "def f(plant: Plant) -> None:\n"
         "    plant._drive_array(None)\n\n"
         "class MyNode(PlantNode):\n"
-        "    def _advance(self, drive_value: float) -> None:\n"
+        "    def _sample_and_publish(self, j: int) -> None:\n"
         "        self._publish(0, ())\n"
     )
     fake = Module("flexlink_demo.mod", "flexlink_demo", tmp_path / "mod.py", ast.parse(source))
@@ -361,5 +339,5 @@ def test_the_private_name_check_sees_each_kind_of_violation(tmp_path: Path) -> N
     got = _violations(fake)
     assert "imports flexlink_sim.plant._private_helper" in got
     assert "reads another package's private ._drive_array" in got
-    assert "MyNode overrides PlantNode's private _advance" in got
+    assert "MyNode overrides PlantNode's private _sample_and_publish" in got
     assert "MyNode uses PlantNode's private _publish" in got

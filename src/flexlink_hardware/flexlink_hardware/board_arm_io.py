@@ -94,6 +94,7 @@ class BoardArmIO:
 
     n_joints = 1
     drive_kind: Literal["current", "voltage"] = "current"  # the Quanser current amplifier
+    has_truth = False
 
     def __init__(
         self,
@@ -181,6 +182,15 @@ class BoardArmIO:
         errors = self.io.disconnect() if self.io is not None else []
         self.io = None
         return errors
+
+    def idle(self) -> None:
+        """Write 0 V between episodes: a real board's DAC holds its last value."""
+        if self.io is not None:
+            try:
+                self.io.write_volts(0.0)
+            except BoardError as exc:
+                self.io.safe_stop()
+                raise ArmError(str(exc)) from exc
 
     def safe_stop(self) -> list[str]:
         """Zero the output and drop the enable line; the errors met as text (never raises)."""

@@ -1,13 +1,12 @@
 """The hardware driver node (``ros2 run flexlink_hardware driver``): the arm through a board.
 
-It is the simulated plant node with the physics swapped for a board: it subclasses
-:class:`flexlink_sim.plant_node.PlantNode` and reuses its tick loops (realtime deadlines,
-lockstep with resends), drive latching, episode statistics and services, and replaces only the
-three places where the plant touches the arm: sampling (encoder counts, strain-gauge ADC, limit
-lines through :class:`~flexlink_hardware.driver_core.BoardIO`), advancing (DAC volts = drive current
-/ 0.5 A/V, then one period of the emulated arm on the ``sim`` board) and reset (on the arm: move
-the hub to the initial angle and wait until it is still). It publishes ``encoder``,
-``strain_gauge`` and ``joint_states`` (no ``ground_truth``) and ``/diagnostics``.
+An :class:`~flexlink_sim.arm_node.ArmNode` (the tick loops, realtime deadlines and lockstep
+with resends, drive latching, episode statistics and services) over a
+:class:`~flexlink_hardware.board_arm_io.BoardArmIO` (sampling the encoder counts, the
+strain-gauge ADC and the limit lines; DAC volts = drive current / 0.5 A/V, then one period of
+the emulated arm on the ``sim`` board; a reset moves the hub to the initial angle and waits
+until it is still), as a lifecycle node. It publishes ``encoder``, ``strain_gauge`` and
+``joint_states`` (no ``ground_truth``) and ``/diagnostics``.
 
 Lifecycle (ros2_control hardware component): ``on_configure`` connects the board and calibrates
 the strain-gauge offset (amplifier disabled), ``on_activate`` enables the amplifier and homes the
@@ -20,37 +19,25 @@ enable, ends a running episode with ``success=false`` and the reason, reports ER
 
 from __future__ import annotations
 
-import math
 import sys
-import time
 from typing import Any
 
-from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from flexlink_sim.node_support import (
-    NodeRuntime,
-    ParamSpec,
-    declare_parameters,
-    diagnostic_status,
-    run_nodes,
-    validate_parameters,
-)
-from flexlink_sim.plant_node import CONTINUOUS_REFUSAL, PlantNode
-from flexlink_sim.tick import to_stamp
+from diagnostic_msgs.msg import DiagnosticStatus
+from flexlink_sim.arm_io import ArmError
+from flexlink_sim.arm_node import ArmNode
+from flexlink_sim.model import ModelConfig
+from flexlink_sim.node_support import NodeRuntime, ParamSpec, run_nodes
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 
-from flexlink_hardware.board import BoardBackend, BoardError, BoardWiring
-from flexlink_hardware.driver_core import BoardIO, DriverError, DriverSettings, Reading
-from flexlink_hardware.motion import HubMove, LimitHoming, MoveSettings
-from flexlink_msgs.msg import EncoderReading, Setpoint, StrainGaugeReading
-from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_hardware.board import BoardBackend, BoardWiring
+from flexlink_hardware.board_arm_io import BoardArmIO, FaultPlan
+from flexlink_hardware.driver_core import DriverSettings
+from flexlink_hardware.motion import MoveSettings
 
 __all__ = ["DRIVER_PARAMS", "DriverNode", "main"]
 
-#: Parameters of the driver on top of the plant node's (flexlink_sim.plant_node.PLANT_PARAMS:
+#: Parameters of the driver on top of an arm node's (flexlink_sim.arm_node.PLANT_PARAMS:
 #: preset, mode, sample_rate_hz, timeouts; model/n_modes/noise_seed shape the sim board's arm).
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
@@ -166,483 +153,214 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
-class DriverNode(LifecycleNodeMixin, PlantNode):
+class DriverNode(LifecycleNodeMixin, ArmNode):
     """The arm through a data-acquisition board, on the plant's topics and services."""
 
+    io: BoardArmIO
+
     def __init__(self, name: str = "driver", **kwargs: Any) -> None:
-        self.io: BoardIO | None = None
-        self.last_board: BoardBackend | None = None  # kept for diagnostics after a fault
-        self.fault = ""
-        self.reading: Reading | None = None
-        self._fault_armed = False
         try:
-            PlantNode.__init__(self, name, **kwargs)
+            ArmNode.__init__(self, name, DRIVER_PARAMS, **kwargs)
         except ParameterException as exc:  # out of range / wrong type: message and exit code 2
             raise ValueError(f"driver: {exc}") from exc
         LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
-        self.destroy_publisher(self.pub_truth)  # a real arm has no ground truth
-        prefix = str(self.dv["plant_service_prefix"]).rstrip("/")
+        prefix = str(self.extra["plant_service_prefix"]).rstrip("/")
         if prefix not in ("", "none") and prefix != self.get_fully_qualified_name():
-            self.service_node.create_service(
-                ResetEpisode, f"{prefix}/reset_episode", self._on_reset
-            )
-            self.service_node.create_service(RunEpisode, f"{prefix}/run_episode", self._on_run)
-
-    def bind_runtime(self, runtime: NodeRuntime) -> None:
-        """Plant node hook (run_nodes, before spinning): also autostart, Ctrl-C aware.
-
-        With ``autostart`` the node configures and activates here, not in ``__init__``, so that
-        SIGINT/SIGTERM during the strain calibration or homing ends them at once (the moves
-        poll the runtime's stop flag).
-        """
-        super().bind_runtime(runtime)
-        if self.dv["autostart"]:
-            self.trigger_configure()
-            if self.io is None:
-                if runtime.stop.is_set():
-                    return
-                raise ValueError(f"driver: cannot configure the board: {self.fault}")
-            self.trigger_activate()
-
-    def _drain_topics(self, budget_s: float = 0.02) -> None:
-        """Process what queued on the topics while a move blocked them, before the next episode.
-
-        E.g. a drive answering a tick of the previous episode: handled now, while no episode runs,
-        it is ignored; handled after ``run_episode`` started, it would make every new drive look
-        stale (its tick is higher).
-        """
-        rt = self.runtime
-        if rt is None:
-            return
-        end = time.perf_counter() + budget_s
-        while time.perf_counter() < end:
-            rt.executor.spin_once(timeout_sec=0.002)
-
-    def _stopping(self) -> bool:
-        return self.runtime is not None and self.runtime.stop.is_set()
+            self.serve_episodes(prefix)
 
     # ------------------------------------------------------------------ set-up
-    def _build_physics(self) -> None:
-        """Plant node hook: the preset and model as the plant has them, plus the board."""
-        super()._build_physics()
-        self.dv = declare_parameters(self, DRIVER_PARAMS)  # ParameterException: see __init__
-        self._fault_armed = self.dv["sim_fault"] != "none"
-        self.add_on_set_parameters_callback(self._on_set_driver_parameters)
+    def make_io(self) -> BoardArmIO:
+        """Build the board of ``board`` (sim: the preset's arm emulated) behind a BoardArmIO."""
         if self.values["drive"] != "current":
             raise ValueError("driver: drive must be 'current' (the Quanser current amplifier)")
-        if self.dv["board"] != "sim" and self.mode == "lockstep":
+        e = self.extra
+        if e["board"] != "sim" and self.mode == "lockstep":
             raise ValueError(
                 "driver: mode=lockstep needs board=sim (only an emulated arm can wait for the "
                 "controller); use mode=realtime on a real board"
             )
-        self.settings = DriverSettings.from_params(
-            self.params, self.dt_s, max_hub_rate_rad_s=float(self.dv["max_hub_rate_rad_s"])
+        settings = DriverSettings.from_params(
+            self.params, self.dt_s, max_hub_rate_rad_s=float(e["max_hub_rate_rad_s"])
         )
+        return BoardArmIO(
+            self._make_board,
+            settings,
+            lambda: self.move_settings,
+            emulated=e["board"] == "sim",
+            paced=self.mode != "lockstep",
+            homing=str(e["homing"]),  # type: ignore[arg-type]
+            home_angle_rad=float(e["home_angle_rad"]),
+            strain_offset_samples=int(e["strain_offset_samples"]),
+            fault_plan=self._fault_plan(),
+        )
+
+    def _fault_plan(self) -> FaultPlan:
+        e = self.extra
+        return FaultPlan(str(e["sim_fault"]), int(e["sim_fault_at_tick"]), float(e["sim_hang_s"]))
 
     @property
     def move_settings(self) -> MoveSettings:
         """Gains and thresholds of the homing/reset moves, from the current parameter values."""
+        e = self.extra
         return MoveSettings(
-            kp_v_rad=float(self.dv["move_kp_v_rad"]),
-            kd_v_s_rad=float(self.dv["move_kd_v_s_rad"]),
-            speed_rad_s=float(self.dv["move_speed_rad_s"]),
-            timeout_s=float(self.dv["move_timeout_s"]),
-            still_deflection_m=float(self.dv["still_deflection_m"]),
-            settle_window_s=float(self.dv["settle_window_s"]),
+            kp_v_rad=float(e["move_kp_v_rad"]),
+            kd_v_s_rad=float(e["move_kd_v_s_rad"]),
+            speed_rad_s=float(e["move_speed_rad_s"]),
+            timeout_s=float(e["move_timeout_s"]),
+            still_deflection_m=float(e["still_deflection_m"]),
+            settle_window_s=float(e["settle_window_s"]),
         )
 
     def _make_board(self) -> BoardBackend:
-        if self.dv["board"] == "quanser":
+        e = self.extra
+        if e["board"] == "quanser":
             from flexlink_hardware.quanser_backend import QuanserBackend  # noqa: PLC0415
 
             w = BoardWiring()
             return QuanserBackend(
-                str(self.dv["card_type"]),
-                str(self.dv["card_id"]),
+                str(e["card_type"]),
+                str(e["card_id"]),
                 digital_inputs=(w.limit_low_line, w.limit_high_line),
                 digital_outputs=(w.enable_line,),
                 analog_outputs=(w.command_dac_channel,),
             )
         from flexlink_hardware.sim_backend import SimBackend  # noqa: PLC0415
 
+        v = self.values
+        seed = int(v["noise_seed"])
         return SimBackend(
             self.params,
             self.dt_s,
-            config=self.config,
-            initial_hub_angle_rad=float(self.dv["sim_initial_hub_angle_rad"]),
-            noise_seed=self.noise_seed,
-            watchdog_s=float(self.dv["sim_watchdog_s"]),
+            config=ModelConfig(
+                model=str(v["model"]),  # type: ignore[arg-type]
+                n_modes=int(v["n_modes"]),
+                n_elements=int(v["n_elements"]),
+                drive="current",
+            ),
+            initial_hub_angle_rad=float(e["sim_initial_hub_angle_rad"]),
+            noise_seed=seed if seed >= 0 else None,
+            watchdog_s=float(e["sim_watchdog_s"]),
         )
 
-    def _on_set_driver_parameters(self, params: Any) -> Any:
-        result = validate_parameters(DRIVER_PARAMS, params)
-        if result.successful:
-            for p in params:
-                if p.name in self.dv:
-                    self.dv[p.name] = p.value
-                if p.name in ("sim_fault", "sim_fault_at_tick", "sim_hang_s"):
-                    self._fault_armed = True
-        return result
+    def on_extra_parameters(self, params: Any) -> None:
+        """Arm a fresh fault plan on a new ``sim_fault``/``sim_fault_at_tick``/``sim_hang_s``."""
+        if any(p.name in ("sim_fault", "sim_fault_at_tick", "sim_hang_s") for p in params):
+            self.io.fault_plan = self._fault_plan()
 
-    def _wait_period(self, deadline: list[float]) -> None:
-        """Pace a blocking loop at the control period (no wait on the sim board in lockstep)."""
-        if self._stopping():
-            raise DriverError("stopped (SIGINT/SIGTERM)")
-        if self.mode == "lockstep":
-            return
-        deadline[0] += self.dt_s
-        remaining = deadline[0] - time.perf_counter()
-        if remaining > 0:
-            time.sleep(remaining)
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Arm node hook (run_nodes, before spinning): also autostart, Ctrl-C aware.
+
+        With ``autostart`` the node configures and activates here, not in ``__init__``, so that
+        SIGINT/SIGTERM during the strain calibration or homing ends them at once (the moves
+        poll the runtime's stop flag).
+        """
+        super().bind_runtime(runtime)
+        if self.extra["autostart"]:
+            self.trigger_configure()
+            if self.io.io is None:
+                if runtime.stop.is_set():
+                    return
+                raise ValueError(f"driver: cannot configure the board: {self.fault}")
+            self.trigger_activate()
 
     # ------------------------------------------------------------------ lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Connect the board (outputs safe) and calibrate the strain-gauge offset."""
         try:
-            board = self._make_board()
-            io = BoardIO(board, self.settings)
-            io.connect()
-            deadline = [time.perf_counter()]
-            offset = io.calibrate_strain_offset(
-                int(self.dv["strain_offset_samples"]), lambda: self._wait_period(deadline)
-            )
-        except (BoardError, DriverError, ValueError) as exc:
+            self.io.configure(self.stopping)
+        except ArmError as exc:
             self.fault = str(exc)
             self.get_logger().error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
-        self.io = io
-        self.last_board = board
         self.fault = ""
+        board = self.io.last_board
+        offset = self.io.io.strain_offset_v if self.io.io is not None else 0.0
         self.get_logger().info(
-            f"board {board.name} connected; strain-gauge offset {offset * 1e3:.3f} mV"
+            f"board {board.name if board else '?'} connected; strain-gauge offset "
+            f"{offset * 1e3:.3f} mV"
         )
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Enable the amplifier and home the encoder."""
-        if self.io is None:
+        if self.io.io is None:
             return TransitionCallbackReturn.FAILURE
         try:
-            self.io.enable()
-            self._home()
-        except (BoardError, DriverError) as exc:
-            if self._stopping():  # Ctrl-C/SIGTERM during homing: not a fault
-                self.io.safe_stop()
+            self.io.activate(self.stopping)
+        except ArmError as exc:
+            if self.stopping():  # Ctrl-C/SIGTERM during homing: not a fault
                 self.get_logger().info("activation stopped (SIGINT/SIGTERM); amplifier disabled")
                 return TransitionCallbackReturn.FAILURE
-            self._latch_fault(f"activation failed: {exc}")
+            self._latch(f"activation failed: {exc}")
             return TransitionCallbackReturn.ERROR
+        r = self.io.reading
+        where = f"{r.angle_rad:.4f} rad" if r is not None else "?"
+        self.get_logger().info(f"homed ({self.extra['homing']}): hub at {where}")
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Zero the output and disable the amplifier; ERROR when a fault is latched."""
-        if self.io is not None:
-            self.io.safe_stop()
+        self.io.deactivate()
         if self.fault:
             return TransitionCallbackReturn.ERROR
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Zero, disable and release the board."""
-        self._disconnect()
+        self._release()
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Zero, disable and release the board."""
-        self._disconnect()
+        self._release()
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Zero, disable and release the board; the node returns to ``unconfigured``."""
-        self._disconnect()
+        self._release()
         return TransitionCallbackReturn.SUCCESS
 
-    def _disconnect(self) -> None:
-        if self.io is not None:
-            for err in self.io.disconnect():
-                self.get_logger().error(err)
-            self.io = None
+    def _release(self) -> None:
+        for err in self.io.release():
+            self.get_logger().error(err)
 
     def destroy_node(self) -> None:
         """Zero and disable before the node goes away (Ctrl-C, SIGTERM)."""
-        self._disconnect()
+        self._release()
         super().destroy_node()
 
-    # ------------------------------------------------------------------ faults
-    def _latch_fault(self, reason: str) -> None:
-        errors = self.io.safe_stop() if self.io is not None else []
-        self.fault = reason + (f" ({'; '.join(errors)})" if errors else "")
-        self.get_logger().error(f"FAULT: {self.fault}; amplifier disabled, output zero")
-        self._publish_diagnostics()
+    # ------------------------------------------------------------------ faults (arm node hooks)
+    def arm_refusal(self) -> str | None:
+        """Episodes need the node active: connected, amplifier enabled."""
+        if not self.io.active:
+            return f"driver is not active (fault: {self.fault or 'none'})"
+        return None
 
-    def _fault_to_error_state(self) -> None:
-        """Go through ErrorProcessing (on_error releases the board) to ``unconfigured``."""
+    def on_arm_fault(self, reason: str) -> None:
+        """Latch the fault, then go through ErrorProcessing (the board released) to unconfigured."""
+        self._latch(reason)
         if self._state_machine.current_state[1] == "active":
             self.trigger_deactivate()  # on_deactivate returns ERROR: on_error releases the board
-        self._disconnect()
+        self._release()
 
-    def _maybe_inject(self, tick: int) -> None:
-        board = self.io.board if self.io is not None else None
-        if board is None or not hasattr(board, "inject"):
-            return
-        at = int(self.dv["sim_fault_at_tick"])
-        if self._fault_armed and (at < 0 or tick >= at):
-            board.inject(str(self.dv["sim_fault"]), float(self.dv["sim_hang_s"]))
-            self._fault_armed = False
+    def _latch(self, reason: str) -> None:
+        super().on_arm_fault(reason)
 
-    # ------------------------------------------------------------------ moves
-    def _run_move(self, move: HubMove | LimitHoming) -> None:
-        io = self.io
-        if io is None:
-            raise DriverError("no board connected")
-        deadline = [time.perf_counter()]
-        loaded = False
-        while not move.done:
-            if self._stopping():
-                raise DriverError("move stopped (SIGINT/SIGTERM)")
-            r = io.read()
-            if isinstance(move, HubMove) and (r.limit_low or r.limit_high):
-                raise DriverError(f"limit switch tripped during a move at {r.angle_rad:.4f} rad")
-            u = move.step(r)
-            if isinstance(move, LimitHoming) and move.found and not loaded:
-                io.set_angle(self.settings.limit_low_rad)
-                loaded = True
-            io.write_volts(u)
-            io.advance()
-            self._wait_period(deadline)
-        self.reading = io.read()
+    def extra_diagnostics(self) -> dict[str, Any]:
+        """Return the board and the latched fault."""
+        return {"board": str(self.extra["board"]), "fault": self.fault}
 
-    def _home(self) -> None:
-        io = self.io
-        if io is None:
-            raise DriverError("no board connected")
-        if self.dv["homing"] == "none":
-            io.set_angle(0.0)
-        else:
-            start = io.read().angle_rad
-            self._run_move(
-                LimitHoming(
-                    start,
-                    limit_low_rad=self.settings.limit_low_rad,
-                    limit_high_rad=self.settings.limit_high_rad,
-                    home_rad=float(self.dv["home_angle_rad"]),
-                    settings=self.move_settings,
-                    dt_s=self.dt_s,
-                    rad_per_count=self.settings.rad_per_count,
-                )
-            )
-        self.get_logger().info(f"homed ({self.dv['homing']}): hub at {io.read().angle_rad:.4f} rad")
-
-    # ------------------------------------------------------------------ plant node hooks
-    def _on_reset(
-        self, request: ResetEpisode.Request, response: ResetEpisode.Response
-    ) -> ResetEpisode.Response:
-        theta0 = float(request.initial_hub_angle_rad)
-        setpoint = float(request.setpoint_rad)
-        duration = float(request.duration_s)
-        lim = self.params.limits
-        bad = [
-            f"{k}={v!r}"
-            for k, v in (
-                ("initial_hub_angle_rad", theta0),
-                ("setpoint_rad", setpoint),
-                ("duration_s", duration),
-            )
-            if not math.isfinite(v)
-        ]
-        if bad:
-            response.message = f"not finite: {', '.join(bad)}"
-        elif duration < 0.0:
-            response.message = f"duration_s={duration!r} is negative"
-        elif (outside := lim.refusal("initial_hub_angle_rad", theta0)) is not None:
-            response.message = outside
-        elif self.continuous:
-            response.message = CONTINUOUS_REFUSAL
-        elif self.running:
-            response.message = "an episode is running"
-        elif self.io is None or not self.io.enabled:
-            response.message = f"driver is not active (fault: {self.fault or 'none'})"
-        else:
-            try:
-                start = self.io.read().angle_rad
-                self._run_move(
-                    HubMove(
-                        start, theta0, self.move_settings, self.dt_s, self.settings.rad_per_count
-                    )
-                )
-            except (BoardError, DriverError) as exc:
-                self._latch_fault(f"reset move failed: {exc}")
-                self._fault_to_error_state()
-                response.message = self.fault
-                return response
-            self.io.write_volts(0.0)
-            self._drain_topics()
-            self.tick = 0
-            self.duration_s = duration
-            self.setpoint_rad = setpoint
-            self.ready = True
-            self.reset_time = time.monotonic()  # run_episode waits setpoint_settle_s after it
-            self.pub_setpoint.publish(
-                Setpoint(
-                    header=self._header_stamp(self._next_episode_start_ns()),
-                    hub_angle_rad=setpoint,
-                    tip_position_m=self.link_length_m * setpoint,
-                    duration_s=duration,
-                )
-            )
-            response.success = True
-            response.message = (
-                f"reset: hub moved to {self.reading.angle_rad if self.reading else theta0:.4f} "
-                f"rad and still; setpoint={setpoint} rad, duration={duration} s"
-            )
-        if not response.success:
-            self.get_logger().warning(f"reset_episode refused: {response.message}")
-        return response
-
-    def _run_continuous(self) -> None:
-        """Plant node hook (``continuous``): the realtime loop from where homing left the hub.
-
-        Needs the node active (``autostart``); a fault ends the loop with the output zeroed and
-        the amplifier disabled, and the node stays up, unconfigured, until reconfigured.
-        """
-        if self.io is None or not self.io.enabled:
-            self.get_logger().error(
-                f"continuous: the driver is not active (fault: {self.fault or 'none'}); no loop"
-            )
-            return
-        self.tick = 0
-        self.get_logger().info("continuous: the 1 kHz loop runs from now until shutdown")
-        stats = self.run_episode(sys.maxsize, wait_for_drive=False)
-        self.get_logger().info(
-            f"continuous loop ended after {stats['ticks']} ticks ({stats['reason'] or 'ok'})"
-        )
-
-    def run_episode(self, n_ticks: int, *, wait_for_drive: bool = True) -> dict[str, Any]:
-        """Plant node episode loop; a fault ends it with ``success=false`` and the reason.
-
-        The output is zeroed when the episode ends: a real board's DAC holds its last value, and
-        between episodes nothing else writes it.
-        """
-        t0 = time.perf_counter()
-        try:
-            stats = super().run_episode(n_ticks, wait_for_drive=wait_for_drive)
-            if self.io is not None:
-                self.io.write_volts(0.0)
-            return stats
-        except (BoardError, DriverError) as exc:
-            self._latch_fault(f"tick {self.tick}: {exc}")
-            self._fault_to_error_state()
-            return {
-                "success": False,
-                "reason": self.fault,
-                "mode": self.mode,
-                "dt_s": self.dt_s,
-                "ticks": self.tick,
-                "late_ticks": 0,
-                "wall_time_s": time.perf_counter() - t0,
-            }
-
-    def _sample_and_publish(self, j: int) -> None:
-        """Read the board at tick j and publish encoder, strain_gauge, joint_states."""
-        io = self.io
-        if io is None:
-            raise DriverError("no board connected")
-        self._maybe_inject(j)
-        r = io.read()
-        if r.limit_low or r.limit_high:
-            side = "low" if r.limit_low else "high"
-            raise DriverError(f"{side} limit switch tripped at {r.angle_rad:.4f} rad")
-        prev = self.reading
-        rate = (r.angle_rad - prev.angle_rad) / self.dt_s if prev is not None and j > 0 else 0.0
-        self.reading = r
-        ns = self._now_ns_for_tick(j)
-        stamp = to_stamp(ns, TimeMsg)
-        self.last_stamp_ns = ns
-        enc = EncoderReading(
-            tick=j,
-            counts=r.counts,
-            counts_per_rev=self.settings.counts_per_rev,
-            angle_rad=r.angle_rad,
-        )
-        sg = StrainGaugeReading(
-            tick=j, bridge_voltage_v=r.bridge_voltage_v, tip_deflection_m=r.tip_deflection_m
-        )
-        js = JointState(name=["hub"], position=[r.angle_rad], velocity=[rate], effort=[])
-        for msg in (enc, sg, js):
-            msg.header.stamp = stamp
-            msg.header.frame_id = "hub"
-        clock = Clock(clock=stamp) if self.pub_clock is not None else None
-        msgs = (clock, enc, sg, js, None)
-        if self.mode == "lockstep":  # the plant node's resend cache (lockstep_resend_s)
-            self._resend_cache[j] = msgs
-            self._resend_cache.pop(j - 4, None)
-        self._publish(j, msgs)
-
-    def _publish(self, j: int, msgs: tuple[Any, ...], resend: bool = False) -> None:
-        """Publish tick j's readings (the plant's layout, without ground truth)."""
-        clock, enc, sg, js, _ = msgs
-        if clock is not None and self.pub_clock is not None:
-            self.pub_clock.publish(clock)
-        if j < self.pub_time.size and not resend:
-            self.pub_time[j] = time.perf_counter()
-        self.pub_encoder.publish(enc)
-        self.pub_strain.publish(sg)
-        self.pub_joint.publish(js)
-
-    def _advance(self, drive_value: float) -> None:
-        """Write the drive answering tick j-1 to the DAC, let the (emulated) arm run a period."""
-        if self.io is None:
-            raise DriverError("no board connected")
-        self.io.write_current(drive_value)
-        self.io.advance()
-
-    def _publish_diagnostics(self) -> None:
-        io = self.io
-        values: dict[str, Any] = dict(self.counters)
-        values.update(
-            {
-                "board": str(self.dv["board"]),
-                "mode": self.mode,
-                "running": self.running,
-                "tick": self.tick,
-                "connected": io is not None,
-                "amplifier_enabled": bool(io and io.enabled),
-                "command_v": io.command_v if io else 0.0,
-                "strain_offset_v": io.strain_offset_v if io else 0.0,
-                "fault": self.fault,
-            }
-        )
-        board = self.last_board
-        if board is not None and hasattr(board, "state"):
-            st = board.state()
-            values.update(
-                {
-                    "sim.enable_line": st.enable_line,
-                    "sim.dac_v": st.dac_v,
-                    "sim.hub_angle_rad": st.hub_angle_rad,
-                    "sim.watchdog_tripped": st.watchdog_tripped,
-                    "sim.fault": st.fault,
-                }
-            )
+    def status(self) -> tuple[int, str]:
+        """ERROR with a fault, WARN while no board is connected."""
         if self.fault:
-            level, message = DiagnosticStatus.ERROR, f"FAULT: {self.fault}"
-        elif io is None:
-            level, message = DiagnosticStatus.WARN, "board not connected"
-        else:
-            level = DiagnosticStatus.OK
-            message = "episode running" if self.running else "idle"
-        status = diagnostic_status(
-            self.get_fully_qualified_name(),
-            level,
-            message,
-            values,
-            hardware_id=f"{self.dv['board']}:{self.dv['card_type']}",
-        )
-        self.pub_diag.publish(
-            DiagnosticArray(
-                header=self._header_stamp(self.get_clock().now().nanoseconds), status=[status]
-            )
-        )
+            return DiagnosticStatus.ERROR, f"FAULT: {self.fault}"
+        if self.io.io is None:
+            return DiagnosticStatus.WARN, "board not connected"
+        return DiagnosticStatus.OK, "episode running" if self.running else "idle"
+
+    def hardware_id(self) -> str:
+        """``board:card_type``."""
+        return f"{self.extra['board']}:{self.extra['card_type']}"
 
 
 def main(args: list[str] | None = None) -> int:

@@ -90,12 +90,15 @@ class ArmIO(Protocol):
         The arm can wait for the controller (a model, an emulated board); a real arm cannot.
     counts_per_rev : int
         Encoder counts per hub revolution (``EncoderReading.counts_per_rev``).
+    has_truth : bool
+        :meth:`truth` returns the simulated state (the node offers ``ground_truth``).
     """
 
     n_joints: int
     drive_kind: Literal["current", "voltage"]
     lockstep_ok: bool
     counts_per_rev: int
+    has_truth: bool
 
     def configure(self, stop: StopFlag) -> None:
         """Connect, calibrate (amplifier disabled, arm still). :class:`ArmError` on failure."""
@@ -133,6 +136,10 @@ class ArmIO(Protocol):
         """Return the simulated truth at a sample this IO returned; None for a real arm."""
         ...
 
+    def idle(self) -> None:
+        """Zero the output between episodes, amplifier still enabled (a DAC holds its value)."""
+        ...
+
     def safe_stop(self) -> list[str]:
         """Zero the output and disable; return the errors met as text (never raises)."""
         ...
@@ -167,6 +174,7 @@ class SimArmIO:
 
     n_joints = 1
     lockstep_ok = True
+    has_truth = True
 
     def __init__(
         self,
@@ -200,6 +208,9 @@ class SimArmIO:
 
     def cleanup(self) -> None:
         """Nothing to release."""
+
+    def idle(self) -> None:
+        """Nothing to zero: the drive is applied only by :meth:`apply`."""
 
     def safe_stop(self) -> list[str]:
         """Nothing to zero: the drive is applied only by :meth:`apply`."""
