@@ -63,12 +63,12 @@ from flexlink_bringup.graph import (
 )
 from flexlink_bringup.launcher import Launcher, ProcessSpec
 from flexlink_record.foxglove_bridge import FoxgloveWatcher
-from flexlink_sim.node_support import COMMAND_QOS, percentiles_us, ros_session
 from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from flexlink_msgs.msg import MotorCommand
+from flexlink_ros import COMMAND_QOS, percentiles_us, ros_session
 
 ROOT = Path(__file__).resolve().parents[1]
 LATE_S = 500e-6

@@ -32,7 +32,6 @@ from ament_index_python.packages import get_package_prefix
 from flexlink_bringup.graph import graph_environment
 from flexlink_record.info import bag_info
 from flexlink_record.writer import BagWriter, WriterOptions
-from flexlink_sim.node_support import COMMAND_QOS, SENSOR_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -45,6 +44,7 @@ from flexlink_msgs.msg import (
     PlantGroundTruth,
     StrainGaugeReading,
 )
+from flexlink_ros import COMMAND_QOS, SENSOR_QOS
 
 # Other developers' graphs on this machine may run in the same ROS domain and publish /flexlink/*
 # and /clock: the bench uses its own domain (101..200, outside tests/conftest.py's 1..100) and

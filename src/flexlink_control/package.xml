@@ -6,6 +6,7 @@
   <description>The tip feedback controller of thesis eq. 4.1, the state feedback (Quanser 2DSFL) and its LQR design, the linear loop analysis and the controller node.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>flexlink_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

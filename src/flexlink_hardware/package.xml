@@ -6,6 +6,7 @@
   <description>Driver node for the real arm (Quanser Q8 board) with a register-level simulated board.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>flexlink_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -6,6 +6,7 @@
   <description>Physics of the flexible link (motor, AMM and FEM beam models, amplifier, sensors) and the plant and amplifier nodes.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>flexlink_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -6,6 +6,7 @@
   <description>Gain tuning by GA and BFO (thesis 4.2): fitness eq. 4.2, batch and graph backends, the tuner node.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>flexlink_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

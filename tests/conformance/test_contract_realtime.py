@@ -12,9 +12,10 @@ import time
 
 import numpy as np
 import pytest
-from flexlink_sim.node_support import fifo_permitted
 from flexlink_sim.params import load_preset
 from plant_harness import PlantProcess, Probe, reset_tolerance, stamp_ns
+
+from flexlink_ros import fifo_permitted
 
 pytestmark = pytest.mark.graph
 

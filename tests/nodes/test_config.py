@@ -16,9 +16,10 @@ from flexlink_bringup.graph import (
 )
 from flexlink_control.controller_node import CONTROLLER_PARAMS
 from flexlink_sim.amplifier_node import AMPLIFIER_PARAMS
-from flexlink_sim.node_support import ParamSpec
 from flexlink_sim.plant_node import PLANT_PARAMS
 from graph_harness import ROOT
+
+from flexlink_ros import ParamSpec
 
 SCHEMAS: dict[str, tuple[ParamSpec, ...]] = {
     "/flexlink/plant": PLANT_PARAMS,

@@ -22,7 +22,6 @@ from typing import Any
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from flexlink_bringup.episode import init_context
-from flexlink_sim.node_support import LATCHED_QOS
 from graph_harness import PROBE_QOS, ROOT, RunningGraph, node_log, spin_until, start_graph
 from rclpy.action import ActionClient
 from rclpy.executors import Executor, SingleThreadedExecutor
@@ -34,6 +33,7 @@ from std_srvs.srv import SetBool
 from flexlink_msgs.action import MoveHub
 from flexlink_msgs.msg import EncoderReading, MotorDrive, Setpoint, StrainGaugeReading
 from flexlink_msgs.srv import ResetEpisode
+from flexlink_ros import LATCHED_QOS
 
 pytestmark = pytest.mark.graph
 

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from flexlink_sim.node_support import COMMAND_QOS, SENSOR_QOS
 from graph_harness import PROBE_QOS, RunningGraph, node_log, start_graph
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -30,6 +29,7 @@ from flexlink_msgs.msg import (
     PlantGroundTruth,
     StrainGaugeReading,
 )
+from flexlink_ros import COMMAND_QOS, SENSOR_QOS
 
 pytestmark = pytest.mark.graph
 

@@ -6,7 +6,8 @@ import os
 import threading
 
 import pytest
-from flexlink_sim.node_support import fifo_permitted, fifo_scheduling, set_thread_priority
+
+from flexlink_ros import fifo_permitted, fifo_scheduling, set_thread_priority
 
 pytestmark = pytest.mark.skipif(
     not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler on this platform"

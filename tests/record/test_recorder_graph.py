@@ -19,7 +19,6 @@ from flexlink_record.info import LOST_METADATA_NAME, bag_info, format_info, read
 from flexlink_record.reader import BagReader
 from flexlink_record.recorder_node import LOST_WARNING_PERIOD_S, RecorderNode
 from flexlink_record.recover import recover_bag
-from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.executors import SingleThreadedExecutor
@@ -30,6 +29,7 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from std_msgs.msg import String
 
 from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
+from flexlink_ros import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 
 pytestmark = pytest.mark.graph
 

@@ -14,7 +14,6 @@ from flexlink_record.metadata import default_qos
 from flexlink_record.reader import BagReader
 from flexlink_record.replay import ReplaySchedule, replay_policy
 from flexlink_record.writer import BagWriter
-from flexlink_sim.node_support import LATCHED_QOS
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -23,6 +22,7 @@ from record_support import NS, executable, spin_until
 from rosgraph_msgs.msg import Clock
 
 from flexlink_msgs.msg import EncoderReading, Setpoint
+from flexlink_ros import LATCHED_QOS
 
 pytestmark = pytest.mark.graph
 

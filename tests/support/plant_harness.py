@@ -23,7 +23,6 @@ import rclpy
 from ament_index_python.packages import get_package_prefix
 from diagnostic_msgs.msg import DiagnosticArray
 from flexlink_hardware.motion import MoveSettings
-from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS
 from flexlink_sim.params import load_preset
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -32,6 +31,7 @@ from sensor_msgs.msg import JointState
 
 from flexlink_msgs.msg import EncoderReading, MotorDrive, Setpoint, StrainGaugeReading
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_ros import COMMAND_QOS, LATCHED_QOS
 
 NAMESPACE = "/flexlink"
 

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import get_package_prefix
-from flexlink_sim.node_support import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from rclpy.context import Context
 from rclpy.node import Node
 from websockets.typing import Subprotocol
@@ -27,6 +26,7 @@ from flexlink_msgs.msg import (
     Setpoint,
     StrainGaugeReading,
 )
+from flexlink_ros import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 
 #: Subprotocols a Foxglove client offers: the SDK server speaks the first (the renamed protocol,
 #: same framing as the second, which the original ws-protocol spec names).

@@ -3,8 +3,8 @@
 Every package is a pure, typed library with a thin rclpy layer on top (README, "Packages"). The
 rule that says which modules are that layer (``is_ros_layer``):
 
-- files named ``*_node.py`` (a node and its ``main``), ``node_support.py`` (the nodes' shared
-  plumbing) and every module of ``flexlink_ros`` (the ROS plumbing package of issue 15);
+- files named ``*_node.py`` (a node and its ``main``) and every module of ``flexlink_ros`` (the
+  nodes' shared rclpy plumbing);
 - the graph front end: ``flexlink_bringup``'s command line (``cli``, ``commands/*``), its
   in-process composition (``composed``) and its graph client (``episode``);
 - the few other modules that need rclpy, named in ``ROS_LAYER`` with the reason.
@@ -107,7 +107,6 @@ def is_ros_layer(mod: Module) -> bool:
     stem = mod.path.stem
     return (
         stem.endswith("_node")
-        or stem == "node_support"
         or mod.package == "flexlink_ros"
         or mod.name
         in {"flexlink_bringup.cli", "flexlink_bringup.composed", "flexlink_bringup.episode"}

@@ -2,7 +2,7 @@
 
 ``python -m flexlink_bringup.composed [--plant sim|driver] --ros-args ...`` builds the plant (or
 the hardware driver), the amplifier and the controller node classes and runs them with
-:func:`flexlink_sim.node_support.run_nodes`: one ``EventsExecutor``, the plant's episode loop
+:func:`flexlink_ros.run_nodes`: one ``EventsExecutor``, the plant's episode loop
 spinning it, so a message between nodes is a callback in the same thread.
 """
 
@@ -54,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flexlink_bringup.composed", description=__doc__)
     parser.add_argument("--plant", choices=("sim", "driver"), default="sim")
     own = parser.parse_args(remove_ros_args(args)[1:])
-    from flexlink_sim.node_support import run_nodes  # noqa: PLC0415
+    from flexlink_ros import run_nodes  # noqa: PLC0415
 
     try:
         factories = node_factories(own.plant)

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from flexlink_sim.node_support import LATCHED_QOS
 from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -35,6 +34,7 @@ from std_srvs.srv import SetBool
 
 from flexlink_msgs.msg import MotorDrive, PlantGroundTruth, Setpoint
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_ros import LATCHED_QOS
 
 __all__ = [
     "EpisodeClient",

@@ -4,7 +4,7 @@ A misspelt node key (``/flexlink/controler:``) or parameter (``kpp``) in a gains
 is silently ignored by ROS (the node keeps its default). ``flexlink up`` calls
 :func:`check_params_files` first, so such a file is refused with the key and the file named. The
 parameters a node has are its schema (``PLANT_PARAMS``, ``AMPLIFIER_PARAMS``,
-``CONTROLLER_PARAMS``, ... through :class:`flexlink_sim.node_support.ParamSpec`) plus the
+``CONTROLLER_PARAMS``, ... through :class:`flexlink_ros.ParamSpec`) plus the
 parameters every rclpy node declares (``use_sim_time``, ``qos_overrides.*``).
 
 Imports the node modules (so rclpy) on first use.

@@ -59,18 +59,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from flexlink_sim.node_support import (
-    COMMAND_QOS,
-    GRAPH_ID_PARAM,
-    LATCHED_QOS,
-    SENSOR_QOS,
-    ParamSpec,
-    declare_parameters,
-    diagnostic_status,
-    fifo_process,
-    run_nodes,
-    validate_parameters,
-)
 from flexlink_sim.params import load_preset
 from flexlink_sim.tick import AnswerCache, EpisodeTracker, TickKey, stamp_ns, tick_key
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -97,6 +85,18 @@ from flexlink_control.state_feedback import (
 from flexlink_control.tip_feedback import TipFeedbackGains
 from flexlink_msgs.action import MoveHub
 from flexlink_msgs.msg import EncoderReading, MotorCommand, Setpoint, StrainGaugeReading
+from flexlink_ros import (
+    COMMAND_QOS,
+    GRAPH_ID_PARAM,
+    LATCHED_QOS,
+    SENSOR_QOS,
+    ParamSpec,
+    declare_parameters,
+    diagnostic_status,
+    fifo_process,
+    run_nodes,
+    validate_parameters,
+)
 
 __all__ = ["CONTROLLER_PARAMS", "ControllerNode", "main"]
 

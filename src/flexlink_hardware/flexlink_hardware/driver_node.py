@@ -26,7 +26,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from flexlink_sim.arm_io import ArmError
 from flexlink_sim.arm_node import ArmNode
 from flexlink_sim.model import ModelConfig
-from flexlink_sim.node_support import NodeRuntime, ParamSpec, run_nodes
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNodeMixin, LifecycleState, TransitionCallbackReturn
 
@@ -34,6 +33,7 @@ from flexlink_hardware.board import BoardBackend, BoardWiring
 from flexlink_hardware.board_arm_io import BoardArmIO, FaultPlan
 from flexlink_hardware.driver_core import DriverSettings
 from flexlink_hardware.motion import MoveSettings
+from flexlink_ros import NodeRuntime, ParamSpec, run_nodes
 
 __all__ = ["DRIVER_PARAMS", "DriverNode", "main"]
 

@@ -27,7 +27,6 @@ from functools import partial
 from typing import Any
 
 import foxglove
-from flexlink_sim.node_support import ParamSpec, declare_parameters, run_nodes, validate_parameters
 from foxglove import Parameter as FoxParameter
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
@@ -50,6 +49,7 @@ from flexlink_record.foxglove_bridge import (
     start_bridge_server,
     to_foxglove_parameter,
 )
+from flexlink_ros import ParamSpec, declare_parameters, run_nodes, validate_parameters
 
 __all__ = ["PARAMS", "FoxgloveBridgeNode", "lower_priority", "main", "subscription_qos"]
 

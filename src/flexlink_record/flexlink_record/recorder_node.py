@@ -38,12 +38,6 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from flexlink_sim.node_support import (
-    ParamSpec,
-    declare_parameters,
-    ros_session,
-    validate_parameters,
-)
 from flexlink_sim.tick import sec_nanosec
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -79,6 +73,12 @@ from flexlink_record.recording import (
     subscription_policy,
 )
 from flexlink_record.writer import BagWriter, WriterOptions
+from flexlink_ros import (
+    ParamSpec,
+    declare_parameters,
+    ros_session,
+    validate_parameters,
+)
 
 __all__ = [
     "LOST_WARNING_PERIOD_S",

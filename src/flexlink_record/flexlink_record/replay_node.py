@@ -17,12 +17,6 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from flexlink_sim.node_support import (
-    ParamSpec,
-    declare_parameters,
-    ros_session,
-    validate_parameters,
-)
 from flexlink_sim.tick import sec_nanosec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -35,6 +29,12 @@ from rosgraph_msgs.msg import Clock
 from flexlink_record.errors import BagError
 from flexlink_record.reader import BagReader
 from flexlink_record.replay import ReplaySchedule, replay_policy, wait_until
+from flexlink_ros import (
+    ParamSpec,
+    declare_parameters,
+    ros_session,
+    validate_parameters,
+)
 
 __all__ = ["REPLAY_PARAMS", "ReplayNode", "main"]
 

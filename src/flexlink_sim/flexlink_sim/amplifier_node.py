@@ -46,7 +46,7 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool
 
 from flexlink_msgs.msg import MotorCommand, MotorDrive, Setpoint
-from flexlink_sim.node_support import (
+from flexlink_ros import (
     COMMAND_QOS,
     GRAPH_ID_PARAM,
     LATCHED_QOS,

@@ -29,7 +29,7 @@ Modes
     From start-up the realtime loop runs until Ctrl-C/SIGTERM, ticks numbered from 0, from where
     the arm is: the sensors stream with no service call and the arm follows whatever the
     controller commands (docs/use-like-a-robot.md). ``reset_episode`` and ``run_episode`` are
-    refused with the reason. The loop is the node's ``run_forever`` (node_support.run_nodes
+    refused with the reason. The loop is the node's ``run_forever`` (flexlink_ros.run_nodes
     calls it instead of its own spin loop); it also serves the helper node's services.
 
 Faults: an :class:`~flexlink_sim.arm_io.ArmError` from the IO (a limit switch on the real
@@ -38,7 +38,7 @@ reason; :meth:`ArmNode.on_arm_fault` latches it (the IO has zeroed and disabled 
 
 Services ``~/reset_episode`` and ``~/run_episode`` (flexlink_msgs/srv) live on a helper node
 served by a ``SingleThreadedExecutor`` (they block for the episode), while topics run on the
-``EventsExecutor`` that the episode loop spins (node_support.run_nodes).
+``EventsExecutor`` that the episode loop spins (flexlink_ros.run_nodes).
 """
 
 from __future__ import annotations
@@ -68,8 +68,7 @@ from flexlink_msgs.msg import (
     StrainGaugeReading,
 )
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
-from flexlink_sim.arm_io import ArmError, ArmIO, ArmSample
-from flexlink_sim.node_support import (
+from flexlink_ros import (
     COMMAND_QOS,
     GRAPH_ID_PARAM,
     LATCHED_QOS,
@@ -83,6 +82,7 @@ from flexlink_sim.node_support import (
     percentiles_us,
     validate_parameters,
 )
+from flexlink_sim.arm_io import ArmError, ArmIO, ArmSample
 from flexlink_sim.params import PlantParams, load_preset
 from flexlink_sim.tick import EPISODE_COUNTERS, EpisodeStats, to_stamp
 

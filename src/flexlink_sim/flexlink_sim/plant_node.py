@@ -17,10 +17,10 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from flexlink_ros import run_nodes
 from flexlink_sim.arm_io import SimArmIO
 from flexlink_sim.arm_node import CONTINUOUS_REFUSAL, PLANT_PARAMS, ArmNode
 from flexlink_sim.model import ModelConfig
-from flexlink_sim.node_support import run_nodes
 
 __all__ = ["CONTINUOUS_REFUSAL", "PLANT_PARAMS", "PlantNode", "main"]
 

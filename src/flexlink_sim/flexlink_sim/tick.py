@@ -337,7 +337,7 @@ class EpisodeStats:
         Likewise.
     lateness_us, period_jitter_us, loop_latency_us : dict
         ``{"p50", "p99", "max"}`` [us] and ``"n"`` (samples) of the wake-up lateness, the
-        period jitter and the loop latency (``flexlink_sim.node_support.percentiles_us``).
+        period jitter and the loop latency (``flexlink_ros.percentiles_us``).
     """
 
     success: bool

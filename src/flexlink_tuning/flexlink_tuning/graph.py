@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from flexlink_sim.node_support import LATCHED_QOS
 from flexlink_sim.params import load_preset
 from numpy.typing import NDArray
 from rclpy.context import Context
@@ -53,6 +52,7 @@ from flexlink_msgs.msg import (
     StrainGaugeReading,
 )
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
+from flexlink_ros import LATCHED_QOS
 from flexlink_tuning.core import GAIN_NAMES, TuningError
 from flexlink_tuning.scoring import EpisodeScore, score_details
 from flexlink_tuning.settings import EpisodeSettings, FitnessSettings

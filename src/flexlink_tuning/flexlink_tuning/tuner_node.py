@@ -20,13 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from flexlink_sim.node_support import LATCHED_QOS, ParamSpec, declare_parameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from flexlink_msgs.msg import TuningProgress
+from flexlink_ros import LATCHED_QOS, ParamSpec, declare_parameters
 from flexlink_tuning.core import TuningError
 from flexlink_tuning.graph import GraphEvaluator
 from flexlink_tuning.session import tune
