@@ -550,7 +550,11 @@ class ControllerNode(Node):
         if move is not None and value != move.tracker.goal.target_rad:
             self._end_move(False, f"theta_d changed to {value} rad by another command")
         if self.continuous and not self._from_topic:
-            msg = Setpoint(hub_angle_rad=value, tip_position_m=self.link_length_m * value)
+            msg = Setpoint(
+                hub_angle_rad=value,
+                tip_position_m=self.link_length_m * value,
+                link_length_m=self.link_length_m,
+            )
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = "hub"
             self.pub_setpoint.publish(msg)

@@ -8,7 +8,8 @@ Everything comes from what was *measured* and recorded (read only through
 - tip position ``p(L, t) = L * theta + y`` [m] (thesis eq. 3.1 at x = L), joined on ``tick``;
 - time [s]: the encoder's ``header.stamp`` relative to the episode's first reading;
 - ``theta_d`` [rad]: the last ``flexlink_msgs/Setpoint`` recorded before the episode ended;
-- ``L`` [m]: ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``, else the caller's value.
+- ``L`` [m]: ``Setpoint.link_length_m``; in a bag from before that field,
+  ``Setpoint.tip_position_m / Setpoint.hub_angle_rad``; else the caller's value.
 
 An episode is a run of ticks (see :func:`flexlink_record.info.episode_starts`: a reset sets the
 tick back to 0; resent readings are duplicates, the first copy counts); a bag holding several
@@ -261,7 +262,7 @@ def load_episode(
         run = reader.run_metadata()
         enc: list[tuple[int, int, float, int]] = []
         sg: list[tuple[int, int, float]] = []
-        setpoints: list[tuple[int, float, float, float]] = []
+        setpoints: list[tuple[int, float, float, float, float]] = []
         counts_per_rev = 0
         topics = [enc_topic, sg_topic] + ([sp_name] if sp_name else [])
         for message, decoded in reader.decoded(topics):
@@ -275,7 +276,8 @@ def load_episode(
             else:
                 setpoints.append(
                     (message.log_time_ns, float(decoded.hub_angle_rad),
-                     float(decoded.tip_position_m), float(getattr(decoded, "duration_s", 0.0)))
+                     float(decoded.tip_position_m), float(getattr(decoded, "duration_s", 0.0)),
+                     float(getattr(decoded, "link_length_m", 0.0)))
                 )  # fmt: skip
         name = label or _label(run, Path(path))
     if not enc:
@@ -323,6 +325,8 @@ def load_episode(
                 f"bag {path}: no {SETPOINT_TYPE} before the episode's end and no theta_d_rad given"
             )
             raise ReportError(msg)
+    if link_length_m is None and last is not None and last[4] > 0:
+        link_length_m = last[4]  # the setpoint says it
     if link_length_m is None:
         if last is None or not (abs(last[1]) > 1e-12 and last[2] / last[1] > 0):
             msg = (

@@ -578,6 +578,7 @@ class ArmNode(Node):
                 hub_angle_rad=self.setpoint_rad,
                 tip_position_m=self.link_length_m * self.setpoint_rad,
                 duration_s=self.duration_s,
+                link_length_m=self.link_length_m,
             )
         )
 

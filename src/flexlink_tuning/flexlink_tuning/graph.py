@@ -352,7 +352,7 @@ class GraphEvaluator:
         self.episodes += 1
         self.episode_wall_s += float(run.wall_time_s)
         sp = self.setpoint
-        length = sp.tip_position_m / sp.hub_angle_rad
+        length = sp.link_length_m or sp.tip_position_m / sp.hub_angle_rad
         return GraphEpisode(
             time_s=np.arange(n, dtype=np.float64) * ep.dt_s,
             encoder_angle_rad=np.array([self._enc[j] for j in ticks]),
