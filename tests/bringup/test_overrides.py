@@ -4,24 +4,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-from flexlink_bringup.graph import GraphOptions, write_overrides
+from flexlink_bringup.graph import GraphOptions, config_path, params_for, write_overrides
+
+GRAPH_NODES = ("plant", "driver", "controller", "amplifier")  # the nodes with a preset
 
 
-def _nodes(opts: GraphOptions, tmp_path: Path) -> dict[str, dict]:
-    doc = yaml.safe_load(write_overrides(opts, tmp_path / "overrides.yaml").read_text())
-    return {key.rsplit("/", 1)[-1]: value["ros__parameters"] for key, value in doc.items()}
+def _presets(opts: GraphOptions, tmp_path: Path) -> dict[str, object]:
+    """The preset each node of the graph gets from config/graph.yaml and the run's overrides."""
+    files = [config_path("graph.yaml"), write_overrides(opts, tmp_path / "overrides.yaml")]
+    return {node: params_for(files, node).get("preset") for node in GRAPH_NODES}
 
 
-def test_a_preset_is_set_for_plant_controller_and_amplifier(tmp_path: Path) -> None:
-    nodes = _nodes(GraphOptions(mode="lockstep", preset="link2"), tmp_path)
-    assert {n: v.get("preset") for n, v in nodes.items()} == dict.fromkeys(
-        ("plant", "controller", "amplifier"), "link2"
-    )
-    driver = _nodes(GraphOptions(mode="lockstep", plant="driver", preset="link1"), tmp_path)
-    assert driver["driver"]["preset"] == driver["amplifier"]["preset"] == "link1"
+def test_a_preset_is_set_for_every_node_of_the_graph(tmp_path: Path) -> None:
+    assert set(_presets(GraphOptions(mode="lockstep", preset="link2"), tmp_path).values()) == {
+        "link2"
+    }
+    driver = GraphOptions(mode="lockstep", plant="driver", preset="link1")
+    assert set(_presets(driver, tmp_path).values()) == {"link1"}
 
 
-def test_without_a_preset_the_files_decide(tmp_path: Path) -> None:
-    nodes = _nodes(GraphOptions(mode="realtime"), tmp_path)
-    assert all("preset" not in values for values in nodes.values())
+def test_without_a_preset_the_graph_file_decides(tmp_path: Path) -> None:
+    presets = _presets(GraphOptions(mode="realtime"), tmp_path)
+    assert set(presets.values()) == {params_for([config_path("graph.yaml")], "plant")["preset"]}
+    overrides = (tmp_path / "overrides.yaml").read_text()
+    assert "preset" not in overrides

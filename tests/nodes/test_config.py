@@ -50,7 +50,9 @@ def test_graph_yaml_keys_and_values_match_the_schemas() -> None:
     path = ROOT / "config" / "graph.yaml"
     _check_against_schema(path)
     data = load_params_file(path)
-    assert set(data) == set(SCHEMAS)
+    assert set(data) == {*SCHEMAS, "/flexlink/**"}  # graph-wide values under the wildcard
+    for key in ("preset", "sample_rate_hz", "diagnostics_period_s"):  # one value for one thing
+        assert [node for node, values in data.items() if key in values] == ["/flexlink/**"]
     # the plant's drive and the amplifier's mode must agree
     assert data["/flexlink/plant"]["drive"] == data["/flexlink/amplifier"]["mode"]
 

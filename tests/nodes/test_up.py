@@ -11,8 +11,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-import yaml
-from flexlink_bringup.graph import config_path
+from flexlink_bringup.graph import config_path, params_for
 from graph_harness import GA_GAINS
 
 pytestmark = pytest.mark.graph
@@ -99,12 +98,12 @@ def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
     assert "measured (encoder + strain gauge, from the bag):" in out
     assert "Settling time (2 %)" in out and "Fitness eq. 4.2" in out
     assert list((tmp_path / "runs").glob("*/plot.png"))
-    # the driver runs the graph's preset (config/graph.yaml names the sim plant's only), not its
-    # schema's default, the thesis' link1 with another encoder
+    # the driver runs the graph's preset (config/graph.yaml's /flexlink/**), not its schema's
+    # default, the thesis' link1 with another encoder
     (params,) = (tmp_path / "runs").glob("*/overrides.yaml")
-    driver = yaml.safe_load(params.read_text())["/flexlink/driver"]["ros__parameters"]
-    graph = yaml.safe_load(config_path("graph.yaml").read_text())
-    assert driver["preset"] == graph["/flexlink/plant"]["ros__parameters"]["preset"]
+    graph = config_path("graph.yaml")
+    assert params_for([graph, params], "driver")["preset"] == "quanser_stage2"
+    assert params_for([graph], "plant")["preset"] == "quanser_stage2"
 
 
 @pytest.mark.parametrize("own_profile", [False, True], ids=["default", "users-own"])

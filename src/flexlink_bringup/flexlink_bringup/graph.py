@@ -262,9 +262,10 @@ _key_matches = key_matches  # the earlier private name (tests/nodes/test_config.
 def write_overrides(opts: GraphOptions, path: Path) -> Path:
     """Write the overrides of ``opts`` as a ROS parameter file at ``path`` and return it.
 
-    Sets the plant's ``mode`` (and ``preset``/``model`` when given; the preset also for the
-    controller, whose state feedback needs the link length and whose ``theta_d`` the limit
-    switches bound, and for the amplifier, whose current limits it gives), ``use_sim_time`` of
+    Sets the plant's ``mode`` (and ``model`` when given), the graph-wide ``preset`` when given
+    (under ``/flexlink/**``, as config/graph.yaml: the plant or driver, the controller, whose
+    state feedback needs the link length and whose ``theta_d`` the limit switches bound, and the
+    amplifier, whose current limits it gives), ``use_sim_time`` of
     the controller and amplifier (true in lockstep: their clocks follow the plant's ``/clock``),
     ``continuous`` of plant and controller (continuous: also ``thread_priority``
     :data:`CONTINUOUS_PRIORITY` of controller and amplifier) and, when ``opts.graph_id`` is not
@@ -278,8 +279,9 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
         "continuous": opts.continuous,
     }
     amplifier: dict[str, Any] = {"use_sim_time": sim_time}
-    if opts.preset is not None:  # one preset for the whole graph
-        plant["preset"] = controller["preset"] = amplifier["preset"] = opts.preset
+    everyone: dict[str, Any] = {}
+    if opts.preset is not None:  # one preset for the whole graph (graph.yaml's /flexlink/** key)
+        everyone["preset"] = opts.preset
     if opts.model is not None:
         plant["model"] = opts.model
     if opts.continuous:  # answers on time for a whole run, on a busy machine too
@@ -292,6 +294,8 @@ def write_overrides(opts: GraphOptions, path: Path) -> Path:
     if opts.graph_id:
         for values in body.values():
             values["graph_id"] = opts.graph_id
+    if everyone:
+        body["**"] = everyone
     for node, values in opts.params.items():
         body.setdefault(node, {}).update(values)
     doc = {f"{NAMESPACE}/{node}": {"ros__parameters": values} for node, values in body.items()}

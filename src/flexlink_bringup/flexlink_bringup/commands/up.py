@@ -247,15 +247,16 @@ def _check_flags(args: argparse.Namespace) -> None:
 
 
 def _graph_preset(args: argparse.Namespace, files: list[Path]) -> str:
-    """Return the run's preset: ``--preset``, else the driver's own (when it has one), the plant's.
+    """Return the run's preset: ``--preset``, else what the files give the plant (or driver).
 
-    config/graph.yaml names the sim plant's preset only; the driver (the real arm) takes the
-    same one, not its schema's default (the thesis' link1: another encoder, other limits).
+    config/graph.yaml gives it graph-wide (``/flexlink/**``): the driver (the real arm) takes
+    the same one as the sim plant, not its schema's default (the thesis' link1: another
+    encoder, other limits).
     """
     if args.preset is not None:
         return str(args.preset)
-    own = params_for(files, "driver").get("preset") if args.plant == "driver" else None
-    return str(own or params_for(files, "plant").get("preset") or "link1")
+    node = "driver" if args.plant == "driver" else "plant"
+    return str(params_for(files, node).get("preset") or "link1")
 
 
 def _check_angles(args: argparse.Namespace, files: list[Path]) -> None:
@@ -325,8 +326,6 @@ def main(args: argparse.Namespace) -> int:
 
     given = params_files(opts, None)
     check_params_files(given)
-    if opts.plant == "driver":
-        opts.params.setdefault("driver", {})["preset"] = _graph_preset(args, given)
     _check_angles(args, given)
     # the flag of cli.main (installed from its first line), or our own
     interrupt: Interrupt = getattr(args, "_interrupt", None) or Interrupt()
