@@ -1,7 +1,7 @@
 """Issue 21, reproductions 2 and 3: an episode with a fault ends FAILED, a normal one logs no error.
 
 Real processes (``flexlink up``); the fault is provoked from outside: the controller process is
-stopped (SIGSTOP) for 0.2 s in the middle of a realtime episode, so the amplifier's watchdog cuts
+stopped (SIGSTOP) for 0.5 s in the middle of a realtime episode, so the amplifier's watchdog cuts
 the drive, as it did when a live plot starved the graph. The rules of :func:`episode_faults`
 (limit switch, saturation held, late ticks, another graph's drives) are checked on results
 built by hand.
@@ -19,8 +19,19 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
-from flexlink_bringup.episode import EpisodeResult, FaultBounds, _saturation, episode_faults
+import rclpy
+from flexlink_bringup.episode import (
+    EpisodeResult,
+    FaultBounds,
+    _saturation,
+    episode_faults,
+    init_context,
+)
+from flexlink_sim.node_support import SENSOR_QOS
 from graph_harness import GA_GAINS
+from rclpy.executors import SingleThreadedExecutor
+
+from flexlink_msgs.msg import EncoderReading
 
 
 def _result(**kw: object) -> EpisodeResult:
@@ -105,33 +116,50 @@ def _child(proc: subprocess.Popen[str], name: str, timeout: float = 60.0) -> psu
 
 @pytest.mark.graph
 def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
-    """Reproduction 2: the watchdog cut the drive mid-episode, yet `episode: ok` and exit 0."""
-    proc = _up(
-        "--mode", "realtime", "--duration", "4", "--gains", str(GA_GAINS), "--no-record",
-        "--discovery-wait", "0.5", "--max-late-fraction", "1", "--max-saturation", "10",
-        cwd=tmp_path,
-    )  # fmt: skip
-    controller = _child(proc, "controller")
-    lines: list[str] = []
+    """Reproduction 2: the watchdog cut the drive mid-episode, yet `episode: ok` and exit 0.
 
-    def read() -> None:
-        assert proc.stderr is not None
-        for line in proc.stderr:
-            lines.append(line)
+    The controller is stopped once the episode's readings show it 1 s in (a probe on the
+    plant's encoder topic): a fixed sleep after "graph up" stopped it before the episode
+    started on a loaded machine (the reset and run calls took over 1.5 s), and the episode was
+    rightly ok. Stopped for 0.5 s: 50 watchdog timeouts, however late the amplifier is served.
+    """
+    context = init_context()
+    probe = rclpy.create_node("honest_exit_probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    ticks: list[int] = []
+    probe.create_subscription(
+        EncoderReading, "/flexlink/encoder", lambda m: ticks.append(int(m.tick)), SENSOR_QOS
+    )
+    try:
+        proc = _up(
+            "--mode", "realtime", "--duration", "4", "--gains", str(GA_GAINS), "--no-record",
+            "--discovery-wait", "0.5", "--max-late-fraction", "1", "--max-saturation", "10",
+            cwd=tmp_path,
+        )  # fmt: skip
+        controller = _child(proc, "controller")
+        lines: list[str] = []
 
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    deadline = time.monotonic() + 120
-    while not any("graph up;" in ln for ln in lines):
-        assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
-        time.sleep(0.05)
-    time.sleep(1.5)  # in the middle of the 4 s episode
-    controller.send_signal(signal.SIGSTOP)
-    time.sleep(0.2)  # 20 watchdog periods without a command
-    controller.send_signal(signal.SIGCONT)
-    out, _ = proc.communicate(timeout=120)
-    reader.join(timeout=5)
-    err = "".join(lines)
+        def read() -> None:  # keeps the pipe from filling while the test waits
+            assert proc.stderr is not None
+            lines.extend(proc.stderr)
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 120
+        while not (ticks and max(ticks) >= 1000):  # 1 s into the 4 s episode
+            assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
+            executor.spin_once(timeout_sec=0.05)
+        controller.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        controller.send_signal(signal.SIGCONT)
+        out, _ = proc.communicate(timeout=120)
+        reader.join(timeout=5)
+        err = "".join(lines)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        probe.destroy_node()
+        context.try_shutdown()
     assert proc.returncode == 1, out + err
     assert "episode: FAILED (" in out and "watchdog" in out.split("episode: FAILED (")[1], out
     assert "episode: ok" not in out

@@ -176,12 +176,19 @@ trap 'kill -INT -- -$LAUNCH 2>/dev/null || true; ros2 daemon stop >/dev/null 2>&
 for _ in $(seq 120); do
   ros2 topic list 2>/dev/null | grep -q '^/flexlink/encoder$' && break; sleep 0.5
 done
+# a Python command can take over 10 s to start on a busy machine (a run in CI printed
+# nothing within 10 and 12 s): each reading command is tried again until it printed
 echo "== hz"
-timeout -s INT 10 ros2 topic hz /flexlink/encoder --window 500 2>&1 | grep 'average rate' || true
-# the plant's own rate: ticks over their stamps (a busy echo may drop messages, not change them;
-# a Python command starts in seconds on a busy machine: 12 s)
-timeout -s INT 12 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderReading --csv \
-  > "$WORK/stamps.csv" 2>/dev/null || true
+for attempt in 1 2 3; do
+  timeout -s INT 15 ros2 topic hz /flexlink/encoder --window 500 2>&1 | grep 'average rate' \
+    && break
+done
+# the plant's own rate: ticks over their stamps (a busy echo may drop messages, not change them)
+for attempt in 1 2 3; do
+  timeout -s INT 15 ros2 topic echo /flexlink/encoder flexlink_msgs/msg/EncoderReading --csv \
+    > "$WORK/stamps.csv" 2>/dev/null || true
+  [ "$(wc -l < "$WORK/stamps.csv")" -ge 1000 ] && break  # over 1 s of readings
+done
 echo "== stamps: $(wc -l < "$WORK/stamps.csv") readings"
 # the moves are not about the watchdog (tests/nodes/test_continuous.py, MOVE_WATCHDOG_S): a
 # busy machine stalls the graph past the default 10 ms and the latched trip stops the move
