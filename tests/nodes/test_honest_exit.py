@@ -27,11 +27,11 @@ from flexlink_bringup.episode import (
     episode_faults,
     init_context,
 )
-from flexlink_sim.node_support import SENSOR_QOS
 from graph_harness import GA_GAINS
 from rclpy.executors import SingleThreadedExecutor
 
 from flexlink_msgs.msg import EncoderReading
+from flexlink_ros import SENSOR_QOS
 
 
 def _result(**kw: object) -> EpisodeResult:
