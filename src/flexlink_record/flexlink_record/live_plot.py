@@ -22,6 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from flexlink_record.plot import TOPIC_TYPES, PlotError, SignalCollector, finite_duration, render
+from flexlink_ros import LATCHED_QOS
 
 __all__ = ["LivePlotNode", "collect_live", "show_live"]
 
@@ -32,13 +33,6 @@ STREAM_QOS = QoSProfile(
     depth=200,
     reliability=ReliabilityPolicy.BEST_EFFORT,
     durability=DurabilityPolicy.VOLATILE,
-)
-#: The setpoint is latched (reliable, transient local): a late viewer still gets the last value.
-SETPOINT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 
 
@@ -81,7 +75,7 @@ class LivePlotNode(Node):
         self.collector = collector
         self.first_message_s: float | None = None
         for topic, msgtype in TOPIC_TYPES.items():
-            qos = SETPOINT_QOS if topic == "setpoint" else STREAM_QOS
+            qos = LATCHED_QOS if topic == "setpoint" else STREAM_QOS  # a late viewer gets the last
             self.create_subscription(
                 _message_class(msgtype), f"{ns}/{topic}", partial(self._on_msg, msgtype), qos
             )
