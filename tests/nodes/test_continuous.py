@@ -9,12 +9,13 @@ are measured in bench/ (not asserted here).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -196,9 +197,9 @@ MOVE_WATCHDOG_S = 0.1
 RIG_GAINS = ROOT / "config" / "gains" / "quanser_stage2_ga.yaml"
 
 
-@pytest.fixture
-def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
-    watchdog = getattr(request, "param", MOVE_WATCHDOG_S)
+@contextlib.contextmanager
+def open_graph(tmp_path: Path, watchdog_s: float) -> Iterator[Graph]:
+    """Run the continuous graph, the amplifier's watchdog at ``watchdog_s``; close it after."""
     graph = start_graph(
         tmp_path,
         mode="realtime",
@@ -207,7 +208,7 @@ def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
         # what flexlink up --forever and sim.launch.py run by default: the rig's preset
         # (graph.yaml, quanser_stage2) with its GA gains
         gains=RIG_GAINS,
-        params={"amplifier": {"watchdog_timeout_s": watchdog}},
+        params={"amplifier": {"watchdog_timeout_s": watchdog_s}},
     )
     try:
         probe = Node("continuous_probe", namespace="/flexlink", context=graph.context)
@@ -233,6 +234,12 @@ def continuous(tmp_path: Path, request: pytest.FixtureRequest) -> Any:
         side_context.try_shutdown()
     finally:
         graph.close()
+
+
+@pytest.fixture
+def continuous(tmp_path: Path) -> Iterator[Graph]:
+    with open_graph(tmp_path, MOVE_WATCHDOG_S) as graph:
+        yield graph
 
 
 def test_streams_from_start_up_and_follows_setpoint_and_parameter(
@@ -332,9 +339,29 @@ def _ns(m: MotorDrive | DiagnosticArray) -> int:
     return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
 
 
-@pytest.mark.parametrize("continuous", [0.01], indirect=True)  # the default watchdog
-def test_killing_the_controller_drops_the_drive(continuous: Graph) -> None:
-    g = continuous
+#: The amplifier's default watchdog [s], which the kill test keeps.
+DEFAULT_WATCHDOG_S = 0.01
+
+
+def test_killing_the_controller_drops_the_drive(tmp_path: Path) -> None:
+    """SIGKILL the controller: the watchdog drops the drive within its timeout (+ load slack).
+
+    A stall of the machine may trip the 10 ms watchdog before the kill (the watchdog doing its
+    job; measured here: stalls of up to ~55 ms under the issue's load, once in 1-30 s). Then the
+    trip that follows the kill cannot be seen (the fault latches; a dead controller sends
+    nothing to trip it again), so the scenario runs again on a fresh graph, at most 3 times.
+    This failed CI once when the test took such an earlier trip for the kill's: its last good
+    drive was 1.07 s before the latched fault's answers.
+    """
+    for attempt in range(3):
+        with open_graph(tmp_path / f"attempt{attempt}", DEFAULT_WATCHDOG_S) as g:
+            if _kill_and_check(g):
+                return
+    raise AssertionError("the watchdog tripped before the kill in each of 3 attempts")
+
+
+def _kill_and_check(g: Graph) -> bool:
+    """Kill the controller and check the drive drops; False when a trip came before the kill."""
     g.spin_until(lambda: len(g.enc.msgs) >= 100, 60.0, "readings")
     assert g.set(theta_d=0.3)[0].successful
     g.enable()  # a stall of the machine may have tripped the 10 ms watchdog already
@@ -366,14 +393,20 @@ def test_killing_the_controller_drops_the_drive(continuous: Graph) -> None:
     end = time.monotonic() + 1.0  # take what reached the probe meanwhile
     while time.monotonic() < end:
         g.probe.spin_once(timeout_sec=0.01)
-    late_good = [m for m in g.drive.msgs if not m.fault and _ns(m) > killed_ns + 50_000_000]
+    drives = g.drive.msgs[n:]
+    late_good = [m for m in drives if not m.fault and _ns(m) > killed_ns + 50_000_000]
     assert not late_good, f"{len(late_good)} drives answer readings after the kill"
-    faults = [m for m in g.drive.msgs if m.fault and "watchdog" in m.fault_reason]
-    faults = [m for m in faults if _ns(m) >= killed_ns]
-    if faults:  # the trip's own drive (one message, best effort) reached the probe
+    # The first watchdog fault since the enable: the trip's own drive (stamped at the trip) or,
+    # when that one (best effort) was lost, the latched fault's answer to the next command.
+    faults = [m for m in drives if m.fault and "watchdog" in m.fault_reason]
+    if faults and _ns(faults[0]) < killed_ns:
+        print(f"the watchdog tripped {(killed_ns - _ns(faults[0])) * 1e-6:.1f} ms before the kill")
+        return False
+    if faults:
         trip_ns = _ns(faults[0])
-        assert all(m.current_a == 0.0 for m in g.drive.msgs if _ns(m) >= trip_ns)
+        assert all(m.current_a == 0.0 for m in drives if _ns(m) >= trip_ns)
         # within the watchdog timeout (10 ms) of the last good drive, plus the scheduling
         # slack of a loaded machine
-        last_good_ns = max(_ns(m) for m in g.drive.msgs if not m.fault and _ns(m) <= trip_ns)
+        last_good_ns = max(_ns(m) for m in drives if not m.fault and _ns(m) <= trip_ns)
         assert 0 < trip_ns - last_good_ns < 200_000_000
+    return True
