@@ -13,9 +13,10 @@ where ``ros2 launch`` is not available. It does not import rclpy.
   killed with SIGKILL.
 - :meth:`Launcher.stop` sends SIGTERM to every group (every flexlink node treats it as Ctrl-C,
   and a child still importing ends at once, without the ``KeyboardInterrupt`` traceback a SIGINT
-  gives it), then SIGKILL after ``grace_s`` (2 s): no orphans. A second SIGINT/SIGTERM to the
-  launcher while it stops (counting one that arrived before, :attr:`Launcher.signals_seen`)
-  sends SIGKILL at once.
+  gives it), then SIGKILL after ``grace_s`` (1.5 s: ``flexlink up`` promises an exit within 2 s
+  of a signal, so a child stuck in its teardown must be killed inside that budget): no orphans.
+  A second SIGINT/SIGTERM to the launcher while it stops (counting one that arrived before,
+  :attr:`Launcher.signals_seen`) sends SIGKILL at once.
 """
 
 from __future__ import annotations
@@ -122,7 +123,7 @@ class Launcher:
         log: Callable[[str], None] | None = None,
         stdout: IO[bytes] | int | None = None,
         stderr: IO[bytes] | int | None = None,
-        grace_s: float = 2.0,
+        grace_s: float = 1.5,
     ) -> None:
         self.specs = list(specs)
         self.env = dict(os.environ if env is None else env)
