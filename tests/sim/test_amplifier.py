@@ -117,6 +117,31 @@ def test_one_channel_float_path_folds_back(amp_params: AmplifierParams) -> None:
     assert out[-1] == amp_params.max_continuous_current_a
 
 
+@pytest.mark.parametrize("mode", ["current", "voltage"])
+def test_a_drive_without_advance_leaves_the_state_as_it_was(
+    amp_params: AmplifierParams, mode: str
+) -> None:
+    """``advance=False`` (the node's answer to a late command) gives the drive a stepped call
+    gives, and the state stays: the next stepped calls match an amplifier that never saw it."""
+    one = Amplifier(amp_params, mode=mode)  # type: ignore[arg-type]
+    ref = Amplifier(amp_params, mode=mode)  # type: ignore[arg-type]
+    for _ in range(2500):  # into the fold-back in current mode
+        one.drive_one(20.0)
+        ref.drive_one(20.0)
+    thermal = one.thermal_a2.copy()
+    probe = Amplifier(amp_params, mode=mode)  # type: ignore[arg-type]
+    probe.thermal_a2[:] = thermal
+    for u in (20.0, -3.0, 0.5, math.nan):
+        want = probe.drive_one(u) if math.isfinite(u) else (0.0, False)
+        probe.thermal_a2[:] = thermal
+        assert one.drive_one(u, advance=False) == want
+        assert _bits(one.thermal_a2[0]) == _bits(thermal[0])
+    assert one.bad_command_count[0] == 0
+    for _ in range(600):
+        assert one.drive_one(1.0) == ref.drive_one(1.0)
+    assert _bits(one.thermal_a2[0]) == _bits(ref.thermal_a2[0])
+
+
 def test_thermal_state_replays_the_amplifiers_i2t_state() -> None:
     """thermal_state(current record) equals the amplifier's own I^2t state (to rounding)."""
     from flexlink_sim.amplifier import thermal_state  # noqa: PLC0415

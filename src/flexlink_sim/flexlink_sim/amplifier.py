@@ -227,7 +227,7 @@ class Amplifier:
             return out, saturated
         return self._voltage_core(command_v)
 
-    def drive_one(self, command_v: float) -> tuple[float, bool]:
+    def drive_one(self, command_v: float, *, advance: bool = True) -> tuple[float, bool]:
         """:meth:`drive_of` for one channel (B = 1) on Python floats: the amplifier node's path.
 
         The same IEEE operations in the same order (bit-identical, thermal state included)
@@ -238,6 +238,10 @@ class Amplifier:
         ----------
         command_v : float
             Controller output u [V].
+        advance : bool
+            Step the thermal (I^2 t) state by this tick (default). False: the drive this command
+            gets now, state untouched (the node's answer to a late command, for a tick already
+            stepped or superseded); a non-finite command then drives 0 and is not counted.
 
         Returns
         -------
@@ -245,6 +249,8 @@ class Amplifier:
             The drive (current reference [A] or armature voltage [V]) and whether it saturated.
         """
         if not math.isfinite(command_v):
+            if not advance:
+                return 0.0, False
             o = self.apply(np.array([command_v]))
             return float(o.drive[0]), bool(o.saturated[0])
         p = self.params
@@ -253,7 +259,8 @@ class Amplifier:
             limit = p.max_continuous_current_a if thermal > self._cont2 else p.peak_current_a
             raw = p.current_gain_a_v * command_v
             out = min(max(raw, -limit), limit)  # np.clip / np.minimum(np.maximum(...)) order
-            self.thermal_a2[0] = self._decay * thermal + (1.0 - self._decay) * (out * out)
+            if advance:
+                self.thermal_a2[0] = self._decay * thermal + (1.0 - self._decay) * (out * out)
             return out, out != raw
         raw = p.voltage_gain_v_v * command_v
         out = min(max(raw, -p.max_voltage_v), p.max_voltage_v)

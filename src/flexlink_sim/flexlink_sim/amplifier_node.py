@@ -310,16 +310,11 @@ class AmplifierNode(Node):
         else:
             self.armed = True
         # u is finite and within the limit (checked above): the library's lean path
-        if late:
-            # Answered (a plant may wait on it), but the thermal (I^2 t) state is not stepped:
-            # the plant has a newer drive and does not apply this one (stale), and a resend
-            # whose first answer fell out of the cache was stepped then. simulate_episode
-            # steps every tick once; so does the graph.
-            thermal = self.amp.thermal_a2.copy()
-            value, saturated = self.amp.drive_one(u)
-            self.amp.thermal_a2[:] = thermal
-        else:
-            value, saturated = self.amp.drive_one(u)
+        # A late command is answered (a plant may wait on it), but the thermal (I^2 t) state
+        # is not stepped: the plant has a newer drive and does not apply this one (stale), and
+        # a resend whose first answer fell out of the cache was stepped then. simulate_episode
+        # steps every tick once; so does the graph.
+        value, saturated = self.amp.drive_one(u, advance=not late)
         if saturated:
             self.counters["saturated"] += 1
         current, voltage = (
