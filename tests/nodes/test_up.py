@@ -73,7 +73,10 @@ def test_bad_input_is_named_and_exits_2(tmp_path: Path, args: list[str], named: 
 def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
     tmp_path: Path,
 ) -> None:
-    """A driver publishes no ground truth: --report still prints Table 4.1 from the bag."""
+    """A driver publishes no ground truth: --report still prints Table 4.1 from the bag.
+
+    Without ``--gains``: the controller runs (and the log names) its declared defaults.
+    """
     proc = _up(
         tmp_path,
         "--mode",
@@ -84,8 +87,6 @@ def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
         "1.0",
         "--setpoint",
         "0.5",
-        "--gains",
-        str(GA_GAINS),
         "--runs-dir",
         str(tmp_path / "runs"),
         "--report",
@@ -95,6 +96,8 @@ def test_flexlink_up_with_the_driver_reports_the_measured_metrics_from_the_bag(
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = proc.stdout
     assert "ground-truth step metrics: none" in out
+    # no --gains: the controller's declared defaults (the thesis' GA gains), named in the log
+    assert "kp=17.9569 kd=3.9904 kf=1.2505" in proc.stderr, proc.stderr
     assert "measured (encoder + strain gauge, from the bag):" in out
     assert "Settling time (2 %)" in out and "Fitness eq. 4.2" in out
     assert list((tmp_path / "runs").glob("*/plot.png"))

@@ -489,7 +489,11 @@ def _episode(
             except EpisodeError:
                 if time.monotonic() > deadline:
                     raise
-        gains = params_for(files, "controller")
+        from flexlink_control.controller_node import CONTROLLER_PARAMS  # noqa: PLC0415
+
+        # the values the controller runs: its declared defaults, then the files' (no --gains:
+        # the defaults, which the log showed as None)
+        gains = {p.name: p.default for p in CONTROLLER_PARAMS} | params_for(files, "controller")
         names: tuple[str, ...] = ("kp", "kd", "kf")
         if gains.get("law") == "state_feedback":
             names = ("k_theta", "k_alpha", "k_theta_dot", "k_alpha_dot")
