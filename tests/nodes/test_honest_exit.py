@@ -128,9 +128,11 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     ticks: list[int] = []
-    probe.create_subscription(
-        EncoderReading, "/flexlink/encoder", lambda m: ticks.append(int(m.tick)), SENSOR_QOS
-    )
+
+    def on_reading(m: EncoderReading) -> None:
+        ticks.append(int(m.tick))
+
+    probe.create_subscription(EncoderReading, "/flexlink/encoder", on_reading, SENSOR_QOS)
     try:
         proc = _up(
             "--mode", "realtime", "--duration", "4", "--gains", str(GA_GAINS), "--no-record",
