@@ -16,8 +16,11 @@ For each candidate, one after the other (one graph runs one episode at a time):
    unsafe rules on the received bridge voltage, deflection, encoder angle, drive current and
    saturation flags (ADC range and I^2t constants from the episode's preset).
 
-A tick missing from what was received (a best-effort message lost) makes the episode be run
-again (up to ``retries`` times), so the score is always computed on every tick.
+A tick missing from what was received (a best-effort encoder or strain-gauge message lost; in
+lockstep also a motor drive, which the I^2t replay needs) makes the episode be run again (up to
+``retries`` times), so the score is always computed on every tick. In realtime a tick may have
+no drive at all (a reading the controller did not get): the replay holds the previous current,
+as the plant holds the newest drive (:func:`held`).
 
 This module imports rclpy (node layer); the optimizers and scoring do not.
 """
@@ -84,7 +87,7 @@ class GraphEpisode:
         Encoder angle [rad], strain-gauge deflection [m].
     bridge_voltage_v, current_a : ndarray
         Sampled strain-gauge voltage [V]; amplifier current reference [A] (NaN where a
-        ``motor_drive`` message was not received).
+        ``motor_drive`` message was not received: realtime only, lockstep re-runs).
     saturated, limit_low, limit_high : ndarray of bool
         Amplifier clipped the command; limit switches (False when not published).
     length_m, setpoint_rad : float
@@ -114,6 +117,20 @@ class GraphEpisode:
         return self.length_m * self.encoder_angle_rad + self.tip_deflection_m
 
 
+def held(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Fill NaN entries with the previous finite value (zero-order hold; 0 before the first).
+
+    Parameters
+    ----------
+    values : ndarray, shape (T,)
+        A per-tick record with NaN where a sample was not received.
+    """
+    x = np.asarray(values, dtype=np.float64)
+    known = np.isfinite(x)
+    last = np.maximum.accumulate(np.where(known, np.arange(x.size), -1))
+    return np.where(last >= 0, x[np.maximum(last, 0)], 0.0)
+
+
 class GraphEvaluator:
     """Evaluate gains on the graph through ``node`` (which the caller spins via ``executor``).
 
@@ -134,7 +151,8 @@ class GraphEvaluator:
     settle_s : float
         Realtime: wait at least this long after the reset [s].
     retries : int
-        Re-runs of an episode with missing ticks.
+        Re-runs of an episode with missing ticks (encoder, strain gauge; in lockstep also
+        motor drive).
     """
 
     def __init__(
@@ -341,11 +359,18 @@ class GraphEvaluator:
                     "ROS domain? (set ROS_DOMAIN_ID)"
                 )
             ticks = range(n)
-            if all(j in self._enc and j in self._sg for j in ticks):
+            # Lockstep answers every tick with one drive: a missing one was lost on the way
+            # here, and the I^2t replay of the score (fold-back) needs each tick's current (the
+            # state hovers at the threshold while folded back: one lost drive at peak current
+            # hid a fold-back from the score, a CI failure of test_graph_backend). Realtime
+            # may have no drive for a tick (a reading the controller did not get): held.
+            drives = self._cur if self.mode == "lockstep" else ticks
+            if all(j in self._enc and j in self._sg and j in drives for j in ticks):
                 break
             self.node.get_logger().warning(
                 f"episode {self.episodes}: {n - len(self._enc)} encoder / {n - len(self._sg)} "
-                f"strain-gauge ticks missing, run {attempt + 1} of {self.retries + 1}"
+                f"strain-gauge / {n - len(self._cur)} motor-drive ticks missing, run "
+                f"{attempt + 1} of {self.retries + 1}"
             )
         else:
             raise GraphError(f"ticks still missing after {self.retries + 1} runs")
@@ -377,8 +402,9 @@ class GraphEvaluator:
         ep = self.episode
         params = load_preset(ep.preset)
         col = (slice(None), None)
-        # a lost motor_drive message leaves NaN: it counts as zero current for the I^2t replay
-        current = np.nan_to_num(e.current_a, nan=0.0)
+        # a tick without a received motor_drive (realtime only: lockstep re-runs the episode)
+        # holds the previous current, as the plant holds the newest drive
+        current = held(e.current_a)
         return score_details(
             e.time_s,
             e.measured_tip_position_m[col],
