@@ -114,28 +114,38 @@ def _child(proc: subprocess.Popen[str], name: str, timeout: float = 60.0) -> psu
     raise AssertionError(f"no {name} process")
 
 
+#: The realtime episode of the watchdog-trip test [s].
+DURATION_S = 8
+
+
 @pytest.mark.graph
 def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     """Reproduction 2: the watchdog cut the drive mid-episode, yet `episode: ok` and exit 0.
 
-    The controller is stopped once the episode's readings show it 1 s in (a probe on the
-    plant's encoder topic): a fixed sleep after "graph up" stopped it before the episode
-    started on a loaded machine (the reset and run calls took over 1.5 s), and the episode was
-    rightly ok. Stopped for 0.5 s: 50 watchdog timeouts, however late the amplifier is served.
+    The controller is stopped 1 s into the episode by the wall clock, the episode's start taken
+    from the first reading a probe on the plant's encoder receives (its stamp, the plant's wall
+    clock, minus tick x 1 ms). Before: a fixed sleep after "graph up" stopped it before the
+    episode started on a loaded machine (the reset and run calls took over 1.5 s), and then
+    waiting for the probe to receive tick 1000 stopped it after the episode had ended (the
+    probe's receive queue delivers in order, seconds behind the graph when the test process is
+    starved: CI). Either way the episode was rightly ok. Stopped for 0.5 s: 50 watchdog
+    timeouts, however late the amplifier is served; the 8 s episode leaves the probe 6 s of lag.
     """
     context = init_context()
     probe = rclpy.create_node("honest_exit_probe", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
-    ticks: list[int] = []
+    starts: list[float] = []  # the episode's tick-0 wall time [s] from each reading
 
     def on_reading(m: EncoderReading) -> None:
-        ticks.append(int(m.tick))
+        stamp_s = int(m.header.stamp.sec) + int(m.header.stamp.nanosec) * 1e-9
+        starts.append(stamp_s - int(m.tick) * 1e-3)
 
     probe.create_subscription(EncoderReading, "/flexlink/encoder", on_reading, SENSOR_QOS)
     try:
         proc = _up(
-            "--mode", "realtime", "--duration", "4", "--gains", str(GA_GAINS), "--no-record",
+            "--mode", "realtime", "--duration", str(DURATION_S), "--gains", str(GA_GAINS),
+            "--no-record",
             "--discovery-wait", "0.5", "--max-late-fraction", "1", "--max-saturation", "10",
             cwd=tmp_path,
         )  # fmt: skip
@@ -149,9 +159,13 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
         deadline = time.monotonic() + 120
-        while not (ticks and max(ticks) >= 1000):  # 1 s into the 4 s episode
+        while not starts:  # the first reading of the episode
             assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
             executor.spin_once(timeout_sec=0.05)
+        stop_at = starts[0] + 1.0  # 1 s into the episode
+        time.sleep(max(0.0, stop_at - time.time()))
+        late_s = time.time() - stop_at
+        assert late_s < DURATION_S - 2.0, f"the probe saw the episode {late_s:.1f} s late"
         controller.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
         controller.send_signal(signal.SIGCONT)
