@@ -27,6 +27,7 @@ from flexlink_bringup.episode import (
     episode_faults,
     init_context,
 )
+from flexlink_sim.tick import stamp_ns
 from graph_harness import GA_GAINS
 from rclpy.executors import SingleThreadedExecutor
 
@@ -138,8 +139,7 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     starts: list[float] = []  # the episode's tick-0 wall time [s] from each reading
 
     def on_reading(m: EncoderReading) -> None:
-        stamp_s = int(m.header.stamp.sec) + int(m.header.stamp.nanosec) * 1e-9
-        starts.append(stamp_s - int(m.tick) * 1e-3)
+        starts.append(stamp_ns(m.header.stamp) * 1e-9 - int(m.tick) * 1e-3)
 
     probe.create_subscription(EncoderReading, "/flexlink/encoder", on_reading, SENSOR_QOS)
     try:
