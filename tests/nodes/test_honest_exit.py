@@ -31,7 +31,7 @@ from flexlink_sim.tick import stamp_ns
 from graph_harness import GA_GAINS
 from rclpy.executors import SingleThreadedExecutor
 
-from flexlink_msgs.msg import EncoderReading
+from flexlink_msgs.msg import MotorDrive, PlantGroundTruth
 from flexlink_ros import SENSOR_QOS
 
 
@@ -124,13 +124,17 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     """Reproduction 2: the watchdog cut the drive mid-episode, yet `episode: ok` and exit 0.
 
     The controller is stopped 1 s into the episode by the wall clock, the episode's start taken
-    from the first reading a probe on the plant's encoder receives (its stamp, the plant's wall
-    clock, minus tick x 1 ms). Before: a fixed sleep after "graph up" stopped it before the
-    episode started on a loaded machine (the reset and run calls took over 1.5 s), and then
-    waiting for the probe to receive tick 1000 stopped it after the episode had ended (the
-    probe's receive queue delivers in order, seconds behind the graph when the test process is
-    starved: CI). Either way the episode was rightly ok. Stopped for 0.5 s: 50 watchdog
-    timeouts, however late the amplifier is served; the 8 s episode leaves the probe 6 s of lag.
+    from the first ``ground_truth`` sample a probe receives (its stamp, the plant's wall clock,
+    minus tick x 1 ms), and not before the probe saw a good drive (the amplifier's watchdog arms
+    on the first command). Not the encoder: a probe on it is a matched encoder subscriber, with
+    which the plant may start the episode before it has matched the controller (then the
+    controller, not yet answering at 1 s, could not trip the watchdog: failed 1 run in 3).
+    Before: a fixed sleep after "graph up" stopped it before the episode started on a loaded
+    machine (the reset and run calls took over 1.5 s), and then waiting for the probe to receive
+    tick 1000 stopped it after the episode had ended (the probe's receive queue delivers in
+    order, seconds behind the graph when the test process is starved: CI). Either way the
+    episode was rightly ok. Stopped for 0.5 s: 50 watchdog timeouts, however late the amplifier
+    is served; the 8 s episode leaves the probe 6 s of lag.
     """
     context = init_context()
     probe = rclpy.create_node("honest_exit_probe", context=context)
@@ -138,10 +142,17 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
     executor.add_node(probe)
     starts: list[float] = []  # the episode's tick-0 wall time [s] from each reading
 
-    def on_reading(m: EncoderReading) -> None:
+    def on_truth(m: PlantGroundTruth) -> None:
         starts.append(stamp_ns(m.header.stamp) * 1e-9 - int(m.tick) * 1e-3)
 
-    probe.create_subscription(EncoderReading, "/flexlink/encoder", on_reading, SENSOR_QOS)
+    probe.create_subscription(PlantGroundTruth, "/flexlink/ground_truth", on_truth, SENSOR_QOS)
+    armed: list[float] = []  # wall time [s] of the first good drive seen: the watchdog is armed
+
+    def on_drive(m: MotorDrive) -> None:
+        if not armed and m.enabled and not m.fault and m.tick > 0:
+            armed.append(time.time())
+
+    probe.create_subscription(MotorDrive, "/flexlink/motor_drive", on_drive, SENSOR_QOS)
     try:
         proc = _up(
             "--mode", "realtime", "--duration", str(DURATION_S), "--gains", str(GA_GAINS),
@@ -159,10 +170,10 @@ def test_a_watchdog_trip_mid_episode_fails_the_episode(tmp_path: Path) -> None:
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
         deadline = time.monotonic() + 120
-        while not starts:  # the first reading of the episode
+        while not (starts and armed):  # the episode runs and the amplifier has served it
             assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)
             executor.spin_once(timeout_sec=0.05)
-        stop_at = starts[0] + 1.0  # 1 s into the episode
+        stop_at = max(starts[0] + 1.0, armed[0])  # 1 s into the episode, the watchdog armed
         time.sleep(max(0.0, stop_at - time.time()))
         late_s = time.time() - stop_at
         assert late_s < DURATION_S - 2.0, f"the probe saw the episode {late_s:.1f} s late"

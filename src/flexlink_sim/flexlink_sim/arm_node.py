@@ -170,7 +170,8 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec(
         "match_timeout_s",
         5.0,
-        "wait this long for a motor_drive publisher before an episode starts [s]",
+        "wait this long for the graph to match this node's ends (a motor_drive publisher, an "
+        "encoder subscriber) before an episode starts [s]",
         low=0.0,
         high=60.0,
     ),
@@ -293,7 +294,9 @@ class ArmNode(Node):
         self.pub_clock = (
             self.create_publisher(Clock, "/clock", _CLOCK_QOS) if self.mode == "lockstep" else None
         )
-        self.create_subscription(MotorDrive, "motor_drive", self._on_drive, COMMAND_QOS)
+        self.sub_drive = self.create_subscription(
+            MotorDrive, "motor_drive", self._on_drive, COMMAND_QOS
+        )
         self.drive_topic = self.resolve_topic_name("motor_drive")
 
         # Blocking services on a helper node (see run_nodes); names under this node's name.
@@ -709,15 +712,39 @@ class ArmNode(Node):
         if sent is not None:
             self._publish(j, sent[0], sent[1], resend=True)
 
-    def _wait_for_drive_publisher(self) -> None:
+    def unmatched_ends(self) -> list[str]:
+        """Name this node's ends that no other node has matched yet (empty: the loop is closed).
+
+        Matched as DDS counts them (``get_subscription_count``/``get_publisher_count``): the
+        other end discovered *this* node. A node that merely appears in the ROS graph is not
+        enough: another process (``flexlink up``'s episode client) may see the controller's
+        subscriptions while this plant has not discovered the controller yet, and a realtime
+        episode started then ran its first 0.5-1.8 s without any drive (measured: 5 of 6 quiet
+        ``flexlink up`` runs). Only ``encoder`` is asked of the readings: a controller that
+        answers it alone (the hub loop) is valid, and both come from the same node.
+        """
+        missing = []
+        if self.sub_drive.get_publisher_count() < 1:
+            missing.append(f"a publisher of {self.drive_topic}")
+        if self.pub_encoder.get_subscription_count() < 1:
+            missing.append(f"a subscriber of {self.pub_encoder.topic_name}")
+        return missing
+
+    def _wait_for_matched_ends(self) -> None:
         rt = self.runtime
         if rt is None:
             return
         deadline = time.monotonic() + float(self.values["match_timeout_s"])
-        while self.count_publishers(self.drive_topic) < 1 and time.monotonic() < deadline:
+        while self.unmatched_ends() and time.monotonic() < deadline:
             if rt.stop.is_set():
                 return
             rt.executor.spin_once(timeout_sec=0.01)
+        missing = self.unmatched_ends()
+        if missing:
+            self.get_logger().warning(
+                f"episode starts without {' and '.join(missing)} after "
+                f"{self.values['match_timeout_s']} s (match_timeout_s)"
+            )
         settled = self.reset_time + float(self.values["setpoint_settle_s"])
         while time.monotonic() < settled and not rt.stop.is_set():
             rt.executor.spin_once(timeout_sec=max(0.0, settled - time.monotonic()))
@@ -731,7 +758,9 @@ class ArmNode(Node):
         (woken later than ``late_threshold_s``), ``resends`` (lockstep), ``wall_time_s``,
         ``dt_s``, ``mode``, and ``lateness_us``, ``period_jitter_us``, ``loop_latency_us``
         (``{p50, p99, max, n}`` in microseconds). ``wait_for_drive`` false (the continuous
-        loop) starts at once instead of waiting for a ``motor_drive`` publisher.
+        loop) starts at once instead of waiting until a ``motor_drive`` publisher and an
+        ``encoder`` subscriber have matched this node (:meth:`unmatched_ends`, at most
+        ``match_timeout_s``).
 
         An :class:`ArmError` ends the episode: :meth:`on_arm_fault` latches it and the result
         has ``success``, ``reason``, ``mode``, ``dt_s``, ``ticks``, ``late_ticks`` and
@@ -742,7 +771,7 @@ class ArmNode(Node):
         if rt is None:
             raise RuntimeError("run_episode needs the runtime of run_nodes")
         if wait_for_drive:
-            self._wait_for_drive_publisher()
+            self._wait_for_matched_ends()
         cap = n_ticks if n_ticks < 10_000_000 else 1_000_000
         self.pub_time = np.full(cap, np.nan)
         self.loop_latency = np.full(cap, np.nan)
