@@ -11,14 +11,11 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
-import rclpy
+from flexlink_bringup.episode import EpisodeClient, init_context
 from plant_harness import NAMESPACE, PlantProcess, Probe
 from rclpy.executors import SingleThreadedExecutor
-
-from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
 WARNING = "episode starts without"
 MATCH_TIMEOUT_S = 1.0
@@ -30,35 +27,21 @@ def test_an_episode_without_peers_waits_and_names_what_is_missing(tmp_path: Path
         "flexlink_sim", "plant", {"mode": "realtime", "match_timeout_s": MATCH_TIMEOUT_S}, "plant"
     )
     proc.start(tmp_path)
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("match_wait_client", namespace=NAMESPACE, context=context)
+    context = init_context()
+    # collect=False: the client subscribes neither motor_drive nor ground_truth, and has no
+    # encoder subscription: the plant has no peer for its ends
+    client = EpisodeClient(name="match_wait_client", context=context, collect=False)
     executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    reset = node.create_client(ResetEpisode, f"{NAMESPACE}/plant/reset_episode")
-    run = node.create_client(RunEpisode, f"{NAMESPACE}/plant/run_episode")
-
-    def call(client: Any, request: Any, timeout_s: float) -> Any:
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            assert time.monotonic() < deadline, f"no answer\n{proc.log()}"
-            executor.spin_once(timeout_sec=0.05)
-        return future.result()
-
+    executor.add_node(client)
     try:
-        deadline = time.monotonic() + 90
-        while not (reset.service_is_ready() and run.service_is_ready()):
-            assert time.monotonic() < deadline, f"no plant services\n{proc.log()}"
-            executor.spin_once(timeout_sec=0.05)
-        call(reset, ResetEpisode.Request(setpoint_rad=0.1, duration_s=0.1), 30)
+        client.reset(executor, setpoint_rad=0.1, duration_s=0.1, timeout_s=90.0)
         started = time.monotonic()
-        result = call(run, RunEpisode.Request(duration_s=0.1), 60)
+        result = client.run(executor, duration_s=0.1, timeout_s=60.0)
         took = time.monotonic() - started
     finally:
         executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        client.destroy_node()
+        context.try_shutdown()
         code = proc.stop()
     log = proc.log()
     assert code == 0, log

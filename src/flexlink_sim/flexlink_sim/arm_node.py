@@ -297,7 +297,6 @@ class ArmNode(Node):
         self.sub_drive = self.create_subscription(
             MotorDrive, "motor_drive", self._on_drive, COMMAND_QOS
         )
-        self.drive_topic = self.resolve_topic_name("motor_drive")
 
         # Blocking services on a helper node (see run_nodes); names under this node's name.
         self.service_node = rclpy.create_node(
@@ -725,7 +724,7 @@ class ArmNode(Node):
         """
         missing = []
         if self.sub_drive.get_publisher_count() < 1:
-            missing.append(f"a publisher of {self.drive_topic}")
+            missing.append(f"a publisher of {self.sub_drive.topic_name}")
         if self.pub_encoder.get_subscription_count() < 1:
             missing.append(f"a subscriber of {self.pub_encoder.topic_name}")
         return missing
