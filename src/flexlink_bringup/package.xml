@@ -18,7 +18,6 @@
   <exec_depend>flexlink_record</exec_depend>
   <exec_depend>flexlink_hardware</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

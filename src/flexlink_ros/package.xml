@@ -3,12 +3,14 @@
 <package format="3">
   <name>flexlink_ros</name>
   <version>0.1.0</version>
-  <description>The rclpy plumbing every flexlink node shares: QoS profiles, parameter schemas, diagnostics, real-time scheduling, the node main().</description>
+  <description>The rclpy plumbing every flexlink node shares: QoS profiles, parameter schemas, diagnostics, real-time scheduling, the node main(), the graph client that drives episodes.</description>
   <maintainer email="maintainers@flexlink.dev">flexlink maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>flexlink_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -23,9 +23,9 @@ import rclpy
 from flexlink_bringup.episode import (
     EpisodeResult,
     FaultBounds,
-    _saturation,
     episode_faults,
     init_context,
+    saturation_runs,
 )
 from flexlink_sim.tick import stamp_ns
 from graph_harness import GA_GAINS
@@ -84,9 +84,9 @@ def test_late_ticks_count_in_realtime_only_and_bounds_are_settable() -> None:
 
 
 def test_saturation_runs_are_counted_by_tick() -> None:
-    drives = [(t, 100 <= t < 350) for t in range(1000)] + [(120, True), (1000, True)]
-    assert _saturation(drives) == (251, 250)  # 100..349 plus 1000; a repeated tick counts once
-    assert _saturation([]) == (0, 0)
+    drives = {t: 100 <= t < 350 for t in range(1000)} | {1000: True, 1002: True}
+    assert saturation_runs(drives) == (252, 250)  # 100..349, 1000 and 1002 (1001 not received)
+    assert saturation_runs({}) == (0, 0)
 
 
 # ---------------------------------------------------------------------------- real processes

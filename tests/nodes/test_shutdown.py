@@ -50,7 +50,7 @@ def test_every_node_exits_within_2_s_of_a_signal_during_an_episode(
         graph.client.reset(graph.executor, setpoint_rad=0.2, duration_s=0.0)
         graph.client.set_controller(graph.executor, theta_d=0.2)
         # An endless episode (duration 0): the plant is inside its tick loop when signalled.
-        run = graph.client._run.call_async(RunEpisode.Request(duration_s=0.0))
+        run = graph.client.graph.run_client.call_async(RunEpisode.Request(duration_s=0.0))
         ticks: list[int] = []
 
         def on_encoder(m: EncoderReading) -> None:

@@ -11,17 +11,16 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import rclpy
+from flexlink_ros.graph_client import GraphClient, TickRecorder
 from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -29,11 +28,8 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from rclpy.task import Future
-from std_srvs.srv import SetBool
 
 from flexlink_msgs.msg import MotorDrive, PlantGroundTruth, Setpoint
-from flexlink_msgs.srv import ResetEpisode, RunEpisode
 from flexlink_ros import LATCHED_QOS
 
 __all__ = [
@@ -43,6 +39,7 @@ __all__ = [
     "FaultBounds",
     "episode_faults",
     "running_graph_nodes",
+    "saturation_runs",
 ]
 
 _GT_QOS = QoSProfile(
@@ -163,7 +160,13 @@ def episode_faults(result: EpisodeResult, bounds: FaultBounds | None = None) -> 
 
 
 class EpisodeClient(Node):
-    """A node that drives episodes on the plant's services and collects ``ground_truth``."""
+    """A node that drives episodes on the plant's services and collects ``ground_truth``.
+
+    The services, parameters and waits are :class:`flexlink_ros.graph_client.GraphClient`'s (the
+    one graph client; the tuner's graph backend uses it too); this node adds what ``flexlink up``
+    reports: the ground truth by tick, the amplifier's faults and saturation, the step metrics'
+    setpoint. Every method takes the executor the node is added to and spins it.
+    """
 
     def __init__(
         self,
@@ -188,34 +191,43 @@ class EpisodeClient(Node):
                 "setpoint",
             )
         }
-        prefix = plant_prefix or f"{ns}/plant"
-        self._controller_params = AsyncParameterClient(self, f"{ns}/controller")
-        self._enable = self.create_client(SetBool, f"{ns}/amplifier/enable")
-        self._reset = self.create_client(ResetEpisode, f"{prefix}/reset_episode")
-        self._run = self.create_client(RunEpisode, f"{prefix}/run_episode")
-        self._rows: list[tuple[int, float, float, float]] = []
-        self._collect = False
+        self.graph = GraphClient(
+            self, None, namespace=ns, plant_prefix=plant_prefix, error=EpisodeError
+        )
         self.setpoint: Setpoint | None = None
         self.faults: list[str] = []
-        self._saturated: list[tuple[int, bool]] = []  # (tick, saturated) of the episode's drives
         self.create_subscription(Setpoint, self.topic["setpoint"], self._on_setpoint, LATCHED_QOS)
         self.collect = collect
-        #: Called in every wait loop (e.g. :meth:`flexlink_bringup.interrupt.Interrupt.check`):
-        #: raises to abandon the wait.
-        self.stop_check: Callable[[], None] | None = None
+        self._recorders: list[TickRecorder] = []
         if collect:  # off for benchmarks: no extra 1 kHz subscriber on the graph
-            self.create_subscription(
-                PlantGroundTruth, self.topic["ground_truth"], self._on_truth, _GT_QOS
+            self._truth = TickRecorder(
+                self,
+                PlantGroundTruth,
+                self.topic["ground_truth"],
+                ("hub_angle_rad", "tip_position_m", "tip_deflection_m"),
+                _GT_QOS,
             )
-            self.create_subscription(
-                MotorDrive, self.topic["motor_drive"], self._on_drive, qos_profile_sensor_data
+            self._drive = TickRecorder(
+                self,
+                MotorDrive,
+                self.topic["motor_drive"],
+                ("saturated",),
+                qos_profile_sensor_data,
+                on_message=self._on_drive,
             )
+            self._recorders = [self._truth, self._drive]
 
-    def _on_truth(self, msg: PlantGroundTruth) -> None:
-        if self._collect:
-            self._rows.append(
-                (int(msg.tick), msg.hub_angle_rad, msg.tip_position_m, msg.tip_deflection_m)
-            )
+    @property
+    def stop_check(self) -> Callable[[], None] | None:
+        """Return the check called in every wait (it raises to abandon the wait).
+
+        E.g. :meth:`flexlink_bringup.interrupt.Interrupt.check`.
+        """
+        return self.graph.stop_check
+
+    @stop_check.setter
+    def stop_check(self, check: Callable[[], None] | None) -> None:
+        self.graph.stop_check = check
 
     def _on_setpoint(self, msg: Setpoint) -> None:
         self.setpoint = msg
@@ -223,8 +235,11 @@ class EpisodeClient(Node):
     def _on_drive(self, msg: MotorDrive) -> None:
         if msg.fault and msg.fault_reason not in self.faults:
             self.faults.append(msg.fault_reason)
-        if self._collect:
-            self._saturated.append((int(msg.tick), bool(msg.saturated)))
+
+    def _client(self, executor: Executor) -> GraphClient:
+        """Return the graph client, spinning ``executor``."""
+        self.graph.executor = executor
+        return self.graph
 
     # ------------------------------------------------------------------ waiting
     def wait_for_graph(
@@ -246,79 +261,49 @@ class EpisodeClient(Node):
         EpisodeError
             After ``timeout_s`` [s], naming what is missing.
         """
-        deadline = time.monotonic() + timeout_s
+        graph = self._client(executor)
         missing: list[str] = []
-        while time.monotonic() < deadline:
-            missing = []
-            if not self._reset.service_is_ready():
-                missing.append(self._reset.srv_name)
-            if not self._run.service_is_ready():
-                missing.append(self._run.srv_name)
-            ends = [("encoder", 1, 1), ("strain_gauge", 1, 1), ("motor_drive", 1, 1)]
-            if need_controller:
-                ends.append(("motor_voltage", 1, 1))
-            for topic, pubs, subs in ends:
-                name = self.topic[topic]
-                if self.count_publishers(name) < pubs:
-                    missing.append(f"a publisher of {name}")
-                # our own motor_drive subscription counts: ask for one more
-                extra = 1 if topic == "motor_drive" and self.collect else 0
-                if self.count_subscribers(name) < subs + extra:
-                    missing.append(f"a subscriber of {name}")
-            if need_truth and self.count_publishers(self.topic["ground_truth"]) < 1:
-                missing.append(f"a publisher of {self.topic['ground_truth']}")
-            if need_recorder:
-                recorded = [self.topic[topic] for topic, _, _ in ends]
-                recorded += [self.topic["ground_truth"]] if need_truth else []
-                # published from tick 0 too: joint_states, and /clock in lockstep (a topic
-                # nobody publishes yet cannot be subscribed by the recorder: not waited for)
-                recorded += [
-                    name
-                    for name in (self.topic["joint_states"], "/clock")
-                    if self.count_publishers(name) > 0
-                ]
-                for name in recorded:
-                    subscribers = self.get_subscriptions_info_by_topic(name)
-                    if not any(info.node_name == "recorder" for info in subscribers):
-                        missing.append(f"the recorder's subscription of {name}")
-            if not missing:
-                return
-            self._spin(executor, 0.05)
-        raise EpisodeError(f"graph not up after {timeout_s:.0f} s: missing {', '.join(missing)}")
 
-    def _call(
-        self,
-        executor: Executor,
-        future: Future,
-        what: str,
-        timeout_s: float,
-        check: Callable[[], None] | None = None,
-    ) -> Any:
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise EpisodeError(f"{what}: no answer within {timeout_s:.0f} s")
-            if check is not None:
-                check()  # e.g. raise when a node process died
-            self._spin(executor, 0.05)
-        result = future.result()
-        if result is None:
-            raise EpisodeError(f"{what}: the call failed ({future.exception()!r})")
-        return result
+        def up() -> bool:
+            missing[:] = self._missing(need_controller, need_truth, need_recorder)
+            return not missing
 
-    def _spin(self, executor: Executor, timeout_s: float) -> None:
-        if self.stop_check is not None:
-            self.stop_check()
-        executor.spin_once(timeout_sec=timeout_s)
+        if not graph.spin_until(up, timeout_s):
+            raise EpisodeError(
+                f"graph not up after {timeout_s:.0f} s: missing {', '.join(missing)}"
+            )
 
-    def _wait_service(self, executor: Executor, client: Any, timeout_s: float) -> bool:
-        """Spin until ``client``'s service is ready; False after ``timeout_s`` [s]."""
-        deadline = time.monotonic() + timeout_s
-        while not client.service_is_ready():
-            if time.monotonic() > deadline:
-                return False
-            self._spin(executor, 0.05)
-        return True
+    def _missing(self, need_controller: bool, need_truth: bool, need_recorder: bool) -> list[str]:
+        """Return what :meth:`wait_for_graph` still waits for, each named."""
+        missing = self.graph.missing_services()
+        ends = [("encoder", 1, 1), ("strain_gauge", 1, 1), ("motor_drive", 1, 1)]
+        if need_controller:
+            ends.append(("motor_voltage", 1, 1))
+        for topic, pubs, subs in ends:
+            name = self.topic[topic]
+            if self.count_publishers(name) < pubs:
+                missing.append(f"a publisher of {name}")
+            # our own motor_drive subscription counts: ask for one more
+            extra = 1 if topic == "motor_drive" and self.collect else 0
+            if self.count_subscribers(name) < subs + extra:
+                missing.append(f"a subscriber of {name}")
+        if need_truth and self.count_publishers(self.topic["ground_truth"]) < 1:
+            missing.append(f"a publisher of {self.topic['ground_truth']}")
+        if need_recorder:
+            recorded = [self.topic[topic] for topic, _, _ in ends]
+            recorded += [self.topic["ground_truth"]] if need_truth else []
+            # published from tick 0 too: joint_states, and /clock in lockstep (a topic
+            # nobody publishes yet cannot be subscribed by the recorder: not waited for)
+            recorded += [
+                name
+                for name in (self.topic["joint_states"], "/clock")
+                if self.count_publishers(name) > 0
+            ]
+            for name in recorded:
+                subscribers = self.get_subscriptions_info_by_topic(name)
+                if not any(info.node_name == "recorder" for info in subscribers):
+                    missing.append(f"the recorder's subscription of {name}")
+        return missing
 
     # ------------------------------------------------------------------ episode
     def reset(
@@ -337,17 +322,12 @@ class EpisodeClient(Node):
         EpisodeError
             When the plant refuses (its message says why) or does not answer.
         """
-        req = ResetEpisode.Request(
-            initial_hub_angle_rad=float(initial_hub_angle_rad),
-            setpoint_rad=float(setpoint_rad),
-            duration_s=float(duration_s),
+        return self._client(executor).reset(
+            setpoint_rad=setpoint_rad,
+            duration_s=duration_s,
+            initial_hub_angle_rad=initial_hub_angle_rad,
+            timeout_s=timeout_s,
         )
-        if not self._wait_service(executor, self._reset, timeout_s):
-            raise EpisodeError(f"{self._reset.srv_name} is not available")
-        resp = self._call(executor, self._reset.call_async(req), "reset_episode", timeout_s)
-        if not resp.success:
-            raise EpisodeError(f"reset_episode refused: {resp.message}")
-        return str(resp.message)
 
     def set_controller(self, executor: Executor, timeout_s: float = 30.0, **values: float) -> None:
         """Set controller parameters (``theta_d``, ``kp``, ``kd``, ``kf``) and wait for the answer.
@@ -360,23 +340,7 @@ class EpisodeClient(Node):
         EpisodeError
             When the controller refuses a value (its reason) or does not answer.
         """
-        deadline = time.monotonic() + timeout_s
-        while not self._controller_params.services_are_ready():
-            if time.monotonic() > deadline:
-                raise EpisodeError("the controller's parameter services are not available")
-            self._spin(executor, 0.05)
-        params = [Parameter(k, Parameter.Type.DOUBLE, float(v)) for k, v in values.items()]
-        resp = self._call(
-            executor,
-            self._controller_params.set_parameters(params),
-            "controller set_parameters",
-            timeout_s,
-        )
-        for param, result in zip(params, resp.results, strict=True):
-            if not result.successful:
-                raise EpisodeError(
-                    f"controller refused {param.name}={param.value}: {result.reason}"
-                )
+        self._client(executor).set_controller(timeout_s, **values)
 
     def enable_amplifier(
         self, executor: Executor, enable: bool = True, timeout_s: float = 10.0
@@ -388,15 +352,7 @@ class EpisodeClient(Node):
         EpisodeError
             When the service does not answer.
         """
-        if not self._wait_service(executor, self._enable, timeout_s):
-            raise EpisodeError(f"{self._enable.srv_name} is not available")
-        resp = self._call(
-            executor,
-            self._enable.call_async(SetBool.Request(data=enable)),
-            "amplifier enable",
-            timeout_s,
-        )
-        return str(resp.message)
+        return self._client(executor).enable_amplifier(enable, timeout_s)
 
     def episode(
         self,
@@ -433,38 +389,31 @@ class EpisodeClient(Node):
 
         ``timeout_s`` defaults to 60 s plus 20 times the duration (a slow lockstep graph).
         """
-        self._rows = []
+        graph = self._client(executor)
         self.faults = []
-        self._saturated = []
-        self._collect = True
         limit = timeout_s if timeout_s is not None else 60.0 + 20.0 * max(duration_s, 1.0)
-        try:
-            resp = self._call(
-                executor,
-                self._run.call_async(RunEpisode.Request(duration_s=float(duration_s))),
-                "run_episode",
-                limit,
-                check,
-            )
-            faults = list(self.faults)  # during the episode (a realtime watchdog trips after it)
-            end = time.monotonic() + drain_s  # late ground_truth samples still in flight
-            while time.monotonic() < end:
-                self._spin(executor, 0.02)
-        finally:
-            self._collect = False
+        resp = graph.run(
+            duration_s=duration_s, timeout_s=limit, recorders=self._recorders, check=check
+        )
+        faults = list(self.faults)  # during the episode (a realtime watchdog trips after it)
+        graph.drain(self._recorders, drain_s)  # late ground_truth samples still in flight
         try:
             stats = json.loads(resp.message)
             if not isinstance(stats, dict):
                 stats = {}
         except ValueError:
             stats = {}
-        rows = sorted(set(self._rows))
-        seen: dict[int, tuple[int, float, float, float]] = {}
-        for row in rows:
-            seen.setdefault(row[0], row)
-        arr = np.array(list(seen.values()), dtype=float).reshape(-1, 4)
         dt = float(stats.get("dt_s", 1e-3))
-        saturated, longest = _saturation(self._saturated)
+        if self.collect:
+            tick = self._truth.ticks()
+            columns = [self._truth.column(f, tick) for f in self._truth.fields]
+            saturated, longest = saturation_runs(
+                {t: bool(row[0]) for t, row in self._drive.rows.items()}
+            )
+        else:
+            tick = np.zeros(0, dtype=np.int64)
+            columns = [np.zeros(0) for _ in range(3)]
+            saturated, longest = 0, 0
         sp = self.setpoint
         return EpisodeResult(
             success=bool(resp.success),
@@ -473,11 +422,11 @@ class EpisodeClient(Node):
             ticks=int(resp.ticks),
             late_ticks=int(resp.late_ticks),
             wall_time_s=float(resp.wall_time_s),
-            tick=arr[:, 0].astype(np.int64),
-            time_s=arr[:, 0] * dt,
-            hub_angle_rad=arr[:, 1],
-            tip_position_m=arr[:, 2],
-            tip_deflection_m=arr[:, 3],
+            tick=tick,
+            time_s=tick * dt,
+            hub_angle_rad=columns[0].astype(float),
+            tip_position_m=columns[1].astype(float),
+            tip_deflection_m=columns[2].astype(float),
             setpoint_rad=float(sp.hub_angle_rad) if sp is not None else math.nan,
             tip_target_m=float(sp.tip_position_m) if sp is not None else math.nan,
             faults=faults,
@@ -486,18 +435,16 @@ class EpisodeClient(Node):
         )
 
 
-def _saturation(drives: list[tuple[int, bool]]) -> tuple[int, int]:
-    """Return (saturated ticks, longest run of consecutive saturated ticks) of ``drives``.
+def saturation_runs(saturated: Mapping[int, bool]) -> tuple[int, int]:
+    """Return (saturated ticks, longest run of consecutive saturated ticks).
 
-    ``drives`` is (tick, saturated) per ``motor_drive`` received; the first copy of a tick counts.
+    ``saturated`` maps each tick to whether its ``motor_drive`` had ``saturated`` set (the first
+    copy of a tick, as :class:`flexlink_ros.graph_client.TickRecorder` keeps it).
     """
-    by_tick: dict[int, bool] = {}
-    for tick, sat in drives:
-        by_tick.setdefault(tick, sat)
     total = longest = run = 0
     previous = None
-    for tick in sorted(by_tick):
-        if by_tick[tick]:
+    for tick in sorted(saturated):
+        if saturated[tick]:
             total += 1
             run = run + 1 if previous is not None and tick == previous + 1 and run else 1
             longest = max(longest, run)

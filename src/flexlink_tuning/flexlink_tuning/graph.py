@@ -30,22 +30,21 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import rclpy
+from flexlink_ros.graph_client import GraphClient, TickRecorder
 from flexlink_sim.params import load_preset
 from numpy.typing import NDArray
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from flexlink_msgs.msg import (
     EncoderReading,
@@ -54,7 +53,6 @@ from flexlink_msgs.msg import (
     Setpoint,
     StrainGaugeReading,
 )
-from flexlink_msgs.srv import ResetEpisode, RunEpisode
 from flexlink_ros import LATCHED_QOS
 from flexlink_tuning.core import GAIN_NAMES, TuningError
 from flexlink_tuning.scoring import EpisodeScore, score_details
@@ -138,8 +136,9 @@ class GraphEvaluator:
     ----------
     node : rclpy.node.Node
         The node that owns the clients and subscriptions (the tuner node or a private one).
-    executor : rclpy.executors.Executor
-        Executor ``node`` is added to; spun here while waiting.
+    executor : rclpy.executors.Executor or None
+        Executor ``node`` is added to; spun here while waiting (None: set :attr:`executor`
+        before the first wait, as the tuner node does once run_nodes has made it).
     episode, fitness : EpisodeSettings, FitnessSettings
         Setpoint, duration and the scoring rule.
     namespace : str
@@ -158,7 +157,7 @@ class GraphEvaluator:
     def __init__(
         self,
         node: Node,
-        executor: Executor,
+        executor: Executor | None,
         episode: EpisodeSettings,
         fitness: FitnessSettings,
         *,
@@ -170,85 +169,85 @@ class GraphEvaluator:
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise GraphError(f"mode must be lockstep or realtime, got {mode!r}")
-        self.node, self.executor = node, executor
+        self.node = node
         self.episode, self.fitness = episode, fitness
         self.mode, self.timeout_s, self.settle_s, self.retries = mode, timeout_s, settle_s, retries
         ns = namespace.rstrip("/")
-        self._reset = node.create_client(ResetEpisode, f"{ns}/plant/reset_episode")
-        self._run = node.create_client(RunEpisode, f"{ns}/plant/run_episode")
-        self._params = AsyncParameterClient(node, f"{ns}/controller")
-        self._plant_params = {
-            name: AsyncParameterClient(node, f"{ns}/{name}") for name in ("plant", "driver")
-        }
-        self._enc: dict[int, float] = {}
-        self._sg: dict[int, float] = {}
-        self._volts: dict[int, float] = {}
-        self._cur: dict[int, float] = {}
-        self._sat: dict[int, bool] = {}
-        self._lim: dict[int, tuple[bool, bool]] = {}
+        self.graph = GraphClient(node, executor, namespace=ns, error=GraphError)
+        self._enc = TickRecorder(
+            node,
+            EncoderReading,
+            f"{ns}/encoder",
+            ("angle_rad",),
+            _STREAM_QOS,
+            on_message=self._on_enc,
+        )
+        self._sg = TickRecorder(
+            node,
+            StrainGaugeReading,
+            f"{ns}/strain_gauge",
+            ("tip_deflection_m", "bridge_voltage_v"),
+            _STREAM_QOS,
+        )
+        self._drive = TickRecorder(
+            node, MotorDrive, f"{ns}/motor_drive", ("current_a", "saturated"), _STREAM_QOS
+        )
+        self._truth = TickRecorder(
+            node,
+            PlantGroundTruth,
+            f"{ns}/ground_truth",
+            ("limit_low", "limit_high"),
+            _STREAM_QOS,
+        )
+        self._recorders = [self._enc, self._sg, self._drive, self._truth]
         self.setpoint: Setpoint | None = None
-        self._collect = False
         self.episodes = 0
         self.episode_wall_s = 0.0
-        node.create_subscription(EncoderReading, f"{ns}/encoder", self._on_enc, _STREAM_QOS)
-        node.create_subscription(StrainGaugeReading, f"{ns}/strain_gauge", self._on_sg, _STREAM_QOS)
-        node.create_subscription(MotorDrive, f"{ns}/motor_drive", self._on_drive, _STREAM_QOS)
-        node.create_subscription(
-            PlantGroundTruth, f"{ns}/ground_truth", self._on_truth, _STREAM_QOS
-        )
         node.create_subscription(Setpoint, f"{ns}/setpoint", self._on_setpoint, LATCHED_QOS)
         self._enc_topic = f"{ns}/encoder"
         self._last_enc = (0.0, math.nan)
 
+    @property
+    def executor(self) -> Executor | None:
+        """Return the executor spun in every wait (the graph client's)."""
+        return self.graph.executor
+
+    @executor.setter
+    def executor(self, executor: Executor | None) -> None:
+        self.graph.executor = executor
+
+    @property
+    def stop_check(self) -> Callable[[], None] | None:
+        """Return the check called in every wait (it raises to abandon the wait, e.g. Ctrl-C)."""
+        return self.graph.stop_check
+
+    @stop_check.setter
+    def stop_check(self, check: Callable[[], None] | None) -> None:
+        self.graph.stop_check = check
+
     # -------------------------------------------------------------- callbacks
     def _on_enc(self, msg: EncoderReading) -> None:
         self._last_enc = (time.monotonic(), msg.angle_rad)
-        if self._collect:
-            self._enc[int(msg.tick)] = float(msg.angle_rad)
-
-    def _on_sg(self, msg: StrainGaugeReading) -> None:
-        if self._collect:
-            self._sg[int(msg.tick)] = float(msg.tip_deflection_m)
-            self._volts[int(msg.tick)] = float(msg.bridge_voltage_v)
-
-    def _on_drive(self, msg: MotorDrive) -> None:
-        if self._collect:
-            self._sat[int(msg.tick)] = bool(msg.saturated)
-            self._cur[int(msg.tick)] = float(msg.current_a)
-
-    def _on_truth(self, msg: PlantGroundTruth) -> None:
-        if self._collect:
-            self._lim[int(msg.tick)] = (bool(msg.limit_low), bool(msg.limit_high))
 
     def _on_setpoint(self, msg: Setpoint) -> None:
         self.setpoint = msg
 
     # -------------------------------------------------------------- plumbing
-    def _spin_until(self, future: Future, what: str, timeout_s: float) -> Any:
-        deadline = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise GraphError(f"{what}: no answer within {timeout_s:.0f} s")
-            self.executor.spin_once(timeout_sec=0.05)
-        result = future.result()
-        if result is None:
-            raise GraphError(f"{what}: the call failed ({future.exception()!r})")
-        return result
-
     def wait_for_graph(self, timeout_s: float | None = None) -> None:
         """Spin until the plant's services and the controller's parameter service exist."""
         limit = self.timeout_s if timeout_s is None else timeout_s
-        deadline = time.monotonic() + limit
-        while time.monotonic() < deadline:
-            missing = [c.srv_name for c in (self._reset, self._run) if not c.service_is_ready()]
-            if not self._params.services_are_ready():
-                missing.append(f"{self._params.remote_node_name}/set_parameters")
+        missing: list[str] = []
+
+        def up() -> bool:
+            missing[:] = self.graph.missing_services()
+            if not self.graph.controller_params.services_are_ready():
+                missing.append(f"{self.graph.controller_params.remote_node_name}/set_parameters")
             if self.node.count_publishers(self._enc_topic) < 1:
                 missing.append(f"a publisher of {self._enc_topic}")
-            if not missing:
-                return
-            self.executor.spin_once(timeout_sec=0.05)
-        raise GraphError(f"graph not up after {limit:.0f} s: missing {', '.join(missing)}")
+            return not missing
+
+        if not self.graph.spin_until(up, limit):
+            raise GraphError(f"graph not up after {limit:.0f} s: missing {', '.join(missing)}")
 
     def plant_parameters(
         self, names: tuple[str, ...] = ("preset", "model"), timeout_s: float | None = None
@@ -260,20 +259,9 @@ class GraphEvaluator:
         GraphError
             When neither ``<ns>/plant`` nor ``<ns>/driver`` answers within ``timeout_s``.
         """
-        limit = self.timeout_s if timeout_s is None else timeout_s
-        deadline = time.monotonic() + limit
-        while time.monotonic() < deadline:
-            for client in self._plant_params.values():
-                if client.services_are_ready():
-                    resp = self._spin_until(
-                        client.get_parameters(list(names)), "plant get_parameters", limit
-                    )
-                    return {
-                        n: parameter_value_to_python(v)
-                        for n, v in zip(names, resp.values, strict=False)
-                    }
-            self.executor.spin_once(timeout_sec=0.05)
-        raise GraphError(f"the plant's parameter service did not answer within {limit:.0f} s")
+        return self.graph.plant_parameters(
+            names, self.timeout_s if timeout_s is None else timeout_s
+        )
 
     def set_gains(self, gains: NDArray[np.float64]) -> None:
         """Set ``kp, kd, kf`` (and ``theta_d``) on the controller; raise naming a refusal.
@@ -281,72 +269,68 @@ class GraphEvaluator:
         ``theta_d`` is set too, to the episode's setpoint, so the controller regulates to it
         from tick 0 even if the plant's latched ``setpoint`` message reaches it late.
         """
-        params = [Parameter(n, value=float(v)) for n, v in zip(GAIN_NAMES, gains, strict=True)]
-        params.append(Parameter("theta_d", value=float(self.episode.setpoint_rad)))
-        resp = self._spin_until(
-            self._params.set_parameters(params), "controller set_parameters", self.timeout_s
-        )
-        bad = [
-            f"{p.name}: {r.reason}"
-            for p, r in zip(params, resp.results, strict=True)
-            if not r.successful
-        ]
-        if bad:
-            raise GraphError(f"controller refused gains {gains.tolist()}: {'; '.join(bad)}")
+        values = dict(zip(GAIN_NAMES, (float(g) for g in gains), strict=True))
+        try:
+            self.graph.set_controller(
+                self.timeout_s, **values, theta_d=float(self.episode.setpoint_rad)
+            )
+        except GraphError as exc:
+            raise GraphError(f"gains {gains.tolist()}: {exc}") from None
 
     def _wait_still(self) -> None:
         """Realtime: wait ``settle_s``, then until the encoder angle stops changing."""
-        end = time.monotonic() + self.settle_s
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
+        self.graph.spin_for(self.settle_s, 0.05)
         deadline = time.monotonic() + self.timeout_s
         prev = self._last_enc[1]
         while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.2)
+            self.graph.spin(0.2)
             now = self._last_enc[1]
             if now == prev or math.isnan(now):  # no motion (or no stream between episodes)
                 return
             prev = now
         raise GraphError(f"the arm did not come to rest within {self.timeout_s:.0f} s")
 
+    def _missing_ticks(self, n: int) -> bool:
+        """Whether a tick of ``range(n)`` lacks a reading (or, in lockstep, a drive)."""
+        # Lockstep answers every tick with one drive: a missing one was lost on the way
+        # here, and the I^2t replay of the score (fold-back) needs each tick's current (the
+        # state hovers at the threshold while folded back: one lost drive at peak current
+        # hid a fold-back from the score, a CI failure of test_graph_backend). Realtime
+        # may have no drive for a tick (a reading the controller did not get): held.
+        needed = [self._enc, self._sg] + ([self._drive] if self.mode == "lockstep" else [])
+        return any(len(r) < n or any(j not in r for j in range(n)) for r in needed)
+
     def run_one(self, gains: NDArray[np.float64]) -> GraphEpisode:
         """Run one episode with ``gains`` and return what was measured, by tick."""
         ep = self.episode
+        n = ep.n_ticks
         self.set_gains(np.asarray(gains, dtype=np.float64))
         for attempt in range(self.retries + 1):
-            req = ResetEpisode.Request(
-                initial_hub_angle_rad=0.0, setpoint_rad=ep.setpoint_rad, duration_s=ep.duration_s
+            self.graph.reset(
+                setpoint_rad=ep.setpoint_rad, duration_s=ep.duration_s, timeout_s=self.timeout_s
             )
-            resp = self._spin_until(self._reset.call_async(req), "reset_episode", self.timeout_s)
-            if not resp.success:
-                raise GraphError(f"reset_episode refused: {resp.message}")
             if self.mode == "realtime":
                 self._wait_still()
             # the latched setpoint of this reset (length and target)
-            deadline = time.monotonic() + self.timeout_s
-            while (self.setpoint is None or self.setpoint.hub_angle_rad != ep.setpoint_rad) and (
-                time.monotonic() < deadline
+            if not self.graph.spin_until(
+                lambda: (
+                    self.setpoint is not None and self.setpoint.hub_angle_rad == ep.setpoint_rad
+                ),
+                self.timeout_s,
+                0.02,
             ):
-                self.executor.spin_once(timeout_sec=0.02)
-            if self.setpoint is None or self.setpoint.hub_angle_rad != ep.setpoint_rad:
                 raise GraphError("no setpoint message from the plant after reset_episode")
-            for d in (self._enc, self._sg, self._volts, self._cur, self._sat, self._lim):
-                d.clear()
-            self._collect = True
-            try:
-                run = self._spin_until(
-                    self._run.call_async(RunEpisode.Request(duration_s=ep.duration_s)),
-                    "run_episode",
-                    self.timeout_s + 20.0 * ep.duration_s,
-                )
-                n = ep.n_ticks
-                drain = time.monotonic() + 1.0
-                while time.monotonic() < drain and not (
-                    len(self._enc) >= n and len(self._sg) >= n and len(self._sat) >= n
-                ):
-                    self.executor.spin_once(timeout_sec=0.01)
-            finally:
-                self._collect = False
+            run = self.graph.run(
+                duration_s=ep.duration_s,
+                timeout_s=self.timeout_s + 20.0 * ep.duration_s,
+                recorders=self._recorders,
+            )
+            self.graph.drain(
+                self._recorders,
+                1.0,
+                lambda: len(self._enc) >= n and len(self._sg) >= n and len(self._drive) >= n,
+                0.01,
+            )
             if not run.success:
                 raise GraphError(f"run_episode failed: {run.message}")
             try:
@@ -358,18 +342,11 @@ class GraphEvaluator:
                     f"the plant ran in {ran!r} mode, not {self.mode!r}: another graph on this "
                     "ROS domain? (set ROS_DOMAIN_ID)"
                 )
-            ticks = range(n)
-            # Lockstep answers every tick with one drive: a missing one was lost on the way
-            # here, and the I^2t replay of the score (fold-back) needs each tick's current (the
-            # state hovers at the threshold while folded back: one lost drive at peak current
-            # hid a fold-back from the score, a CI failure of test_graph_backend). Realtime
-            # may have no drive for a tick (a reading the controller did not get): held.
-            drives = self._cur if self.mode == "lockstep" else ticks
-            if all(j in self._enc and j in self._sg and j in drives for j in ticks):
+            if not self._missing_ticks(n):
                 break
             self.node.get_logger().warning(
                 f"episode {self.episodes}: {n - len(self._enc)} encoder / {n - len(self._sg)} "
-                f"strain-gauge / {n - len(self._cur)} motor-drive ticks missing, run "
+                f"strain-gauge / {n - len(self._drive)} motor-drive ticks missing, run "
                 f"{attempt + 1} of {self.retries + 1}"
             )
         else:
@@ -377,16 +354,18 @@ class GraphEvaluator:
         self.episodes += 1
         self.episode_wall_s += float(run.wall_time_s)
         sp = self.setpoint
+        assert sp is not None  # waited for above
         length = sp.link_length_m or sp.tip_position_m / sp.hub_angle_rad
+        ticks = range(n)
         return GraphEpisode(
             time_s=np.arange(n, dtype=np.float64) * ep.dt_s,
-            encoder_angle_rad=np.array([self._enc[j] for j in ticks]),
-            tip_deflection_m=np.array([self._sg[j] for j in ticks]),
-            bridge_voltage_v=np.array([self._volts[j] for j in ticks]),
-            current_a=np.array([self._cur.get(j, math.nan) for j in ticks]),
-            saturated=np.array([self._sat.get(j, False) for j in ticks]),
-            limit_low=np.array([self._lim.get(j, (False, False))[0] for j in ticks]),
-            limit_high=np.array([self._lim.get(j, (False, False))[1] for j in ticks]),
+            encoder_angle_rad=self._enc.column("angle_rad", ticks).astype(np.float64),
+            tip_deflection_m=self._sg.column("tip_deflection_m", ticks).astype(np.float64),
+            bridge_voltage_v=self._sg.column("bridge_voltage_v", ticks).astype(np.float64),
+            current_a=self._drive.column("current_a", ticks).astype(np.float64),
+            saturated=self._drive.column("saturated", ticks, False).astype(bool),
+            limit_low=self._truth.column("limit_low", ticks, False).astype(bool),
+            limit_high=self._truth.column("limit_high", ticks, False).astype(bool),
             length_m=float(length),
             setpoint_rad=float(sp.hub_angle_rad),
             wall_time_s=float(run.wall_time_s),
