@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import time
 from collections.abc import Iterator
@@ -170,3 +171,49 @@ def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
     gains = read_gains_yaml(out / "best_gains.yaml")
     f_batch = BatchBackend(EPISODE, FITNESS)(gains[None, :])[0]
     assert f_batch == pytest.approx(summary["best_fitness"], rel=1e-12, abs=1e-15)
+
+
+def test_a_signal_stops_the_tuner_node_with_130_and_keeps_its_checkpoint(
+    graph: None, tmp_path: Path
+) -> None:
+    """Ctrl-C mid-job: exit code 130, no traceback, the last checkpoint kept (resumable)."""
+    exe = find_executable("flexlink_tuning", "tuner")
+    assert exe is not None, "ros2 run flexlink_tuning tuner: not installed"
+    raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
+    raw["episode"].update(duration_s=EPISODE.duration_s)
+    raw["ga"].update(population=4, max_generations=50)
+    settings = tmp_path / "tuning.yaml"
+    settings.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "out"
+    args = [
+        str(exe),
+        "--ros-args",
+        "-r",
+        "__ns:=/flexlink",
+        "-p",
+        "method:=ga",
+        "-p",
+        f"out_dir:={out}",
+        "-p",
+        f"settings:={settings}",
+        "-p",
+        "timeout_s:=60.0",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    checkpoint = out / "checkpoint.json"
+    try:
+        deadline = time.monotonic() + 240
+        while not checkpoint.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert checkpoint.exists() and proc.poll() is None, "no generation was checkpointed"
+        proc.send_signal(signal.SIGINT)
+        log = proc.communicate(timeout=60)[0]  # at most one episode and its drain
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, log
+    assert "Traceback" not in log and "resumes the job" in log, log
+    state = json.loads(checkpoint.read_text())["state"]  # whole: written atomically
+    assert state["evaluations"] >= 4 and not state["done"], state
+    assert not (out / "summary.json").exists()

@@ -54,12 +54,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flexlink_bringup.composed", description=__doc__)
     parser.add_argument("--plant", choices=("sim", "driver"), default="sim")
     own = parser.parse_args(remove_ros_args(args)[1:])
-    from flexlink_ros import run_nodes  # noqa: PLC0415
+    from flexlink_ros import program_name, run_nodes  # noqa: PLC0415
 
     try:
         factories = node_factories(own.plant)
     except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{program_name()}: error: {exc}", file=sys.stderr)
         return 2
     return run_nodes(factories, args)
 

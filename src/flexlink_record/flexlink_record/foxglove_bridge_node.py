@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import sys
 import threading
 from collections.abc import Callable, Sequence
 from functools import partial
@@ -31,7 +30,6 @@ from foxglove import Parameter as FoxParameter
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 from rclpy.client import Client
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -469,11 +467,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     Returns 2 with a one-line message when the port is taken or a parameter is out of range.
     """
-    try:
-        return run_nodes([FoxgloveBridgeNode], args)
-    except (OSError, ParameterException) as exc:
-        print(f"foxglove_bridge: error: {exc}", file=sys.stderr)
-        return 2
+    return run_nodes([FoxgloveBridgeNode], args)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,6 @@ from __future__ import annotations
 import gc
 import json
 import sys
-import threading
 import time
 from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
@@ -51,9 +50,7 @@ from rclpy.event_handler import (
 )
 from rclpy.executors import (
     Executor,
-    ExternalShutdownException,
     ShutdownException,
-    SingleThreadedExecutor,
     TimeoutException,
 )
 from rclpy.node import Node
@@ -74,9 +71,10 @@ from flexlink_record.recording import (
 )
 from flexlink_record.writer import BagWriter, WriterOptions
 from flexlink_ros import (
+    NodeRuntime,
     ParamSpec,
     declare_parameters,
-    ros_session,
+    run_nodes,
     validate_parameters,
 )
 
@@ -263,6 +261,7 @@ class RecorderNode(Node):
 
     def __init__(self, *, node_name: str = "recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.runtime: NodeRuntime | None = None
         self.params = declare_parameters(self, RECORDER_PARAMS)
         self.add_on_set_parameters_callback(self._on_set)
         p = self.params
@@ -567,11 +566,60 @@ class RecorderNode(Node):
         self.close()
         super().destroy_node()
 
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Get the executor and stop flag from run_nodes (:meth:`run_forever` uses them)."""
+        self.runtime = runtime
+
+    def run_forever(self) -> int:
+        """Drain until the stop flag is set or the recording fails; finalize; return the code.
+
+        The loop of ``ros2 run flexlink_record recorder`` (flexlink_ros.run_nodes): every
+        ``drain_period_s`` the queued messages are written, every ``discovery_period_s`` new
+        topics are looked for, and the housekeeping callbacks (parameters, message-lost events)
+        run without waiting. Returns 0, or 1 when the recording failed.
+        """
+        if self.runtime is None:
+            raise RuntimeError("the recorder's loop needs the runtime of run_nodes")
+        executor, stop = self.runtime.executor, self.runtime.stop
+        try:
+            # The hot path allocates no reference cycles: keep the start-up objects out of the
+            # cyclic collector and make its passes rare, so no collection pauses the drain.
+            gc.freeze()
+            gc.set_threshold(100_000, 50, 100)
+            period = float(self.params["drain_period_s"])
+            next_drain = time.monotonic() + period
+            next_housekeeping = 0.0
+            discovery_period = float(self.params["discovery_period_s"])
+            next_discovery = time.monotonic() + discovery_period
+            while not stop.is_set() and self.failed is None and rclpy.ok():
+                now = time.monotonic()
+                if now >= next_discovery:
+                    self.discover()
+                    next_discovery = now + discovery_period
+                if now >= next_housekeeping:
+                    _run_ready_callbacks(executor)
+                    self.warn_lost()
+                    next_housekeeping = now + HOUSEKEEPING_PERIOD_S
+                delay = next_drain - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+                self.drain()
+                next_drain += period
+                if next_drain < time.monotonic():  # fell behind (descheduled): no burst
+                    next_drain = time.monotonic() + period
+        finally:
+            self.close(executor)  # with the node still in it: the last message-lost events
+        return 0 if self.failed is None else 1
+
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the recorder until Ctrl-C / SIGTERM; the bag is finalized on the way out."""
-    with ros_session(args) as stop:
-        return _record(stop)
+    """Run the recorder until Ctrl-C / SIGTERM; the bag is finalized on the way out.
+
+    Exit codes: 0 stopped by a signal with the bag finalized, 1 the recording failed (the bag
+    keeps what was written: the log says how to recover it), 2 a bad parameter or path.
+    """
+    # single: the drain loop runs the ready housekeeping callbacks itself, without waiting
+    return run_nodes([RecorderNode], args, executor_kind="single")
 
 
 def _run_ready_callbacks(executor: Executor, limit: int = 16) -> None:
@@ -585,59 +633,6 @@ def _run_ready_callbacks(executor: Executor, limit: int = 16) -> None:
         error = handler.exception()
         if error is not None:
             raise error
-
-
-def _record(stop: threading.Event) -> int:
-    node: RecorderNode | None = None
-    executor: Any = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()  # housekeeping only; messages are drained
-        executor.add_node(node)
-        # The hot path allocates no reference cycles: keep the start-up objects out of the
-        # cyclic collector and make its passes rare, so no collection pauses the drain.
-        gc.freeze()
-        gc.set_threshold(100_000, 50, 100)
-        period = float(node.params["drain_period_s"])
-        next_drain = time.monotonic() + period
-        next_housekeeping = 0.0
-        discovery_period = float(node.params["discovery_period_s"])
-        next_discovery = time.monotonic() + discovery_period
-        while not stop.is_set() and node.failed is None and rclpy.ok():
-            now = time.monotonic()
-            if now >= next_discovery:
-                node.discover()
-                next_discovery = now + discovery_period
-            if now >= next_housekeeping:
-                _run_ready_callbacks(executor)
-                node.warn_lost()
-                next_housekeeping = now + HOUSEKEEPING_PERIOD_S
-            delay = next_drain - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
-            node.drain()
-            next_drain += period
-            if next_drain < time.monotonic():  # fell behind (descheduled): no burst of drains
-                next_drain = time.monotonic() + period
-        if node.failed is not None:
-            code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError, OSError) as exc:  # start-up: bad parameter, unwritable path
-        print(f"recorder: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            if executor is not None:
-                node.close(executor)  # with the node still in it: the last message-lost events
-                executor.remove_node(node)
-            node.destroy_node()
-            if node.failed is not None:
-                code = 1
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.5)
-    return code
 
 
 if __name__ == "__main__":

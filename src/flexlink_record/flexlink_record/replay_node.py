@@ -19,7 +19,6 @@ from typing import Any
 
 from flexlink_sim.tick import sec_nanosec
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -30,9 +29,10 @@ from flexlink_record.errors import BagError
 from flexlink_record.reader import BagReader
 from flexlink_record.replay import ReplaySchedule, replay_policy, wait_until
 from flexlink_ros import (
+    NodeRuntime,
     ParamSpec,
     declare_parameters,
-    ros_session,
+    run_nodes,
     validate_parameters,
 )
 
@@ -83,6 +83,7 @@ class ReplayNode(Node):
 
     def __init__(self, *, node_name: str = "replay", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        self.runtime: NodeRuntime | None = None
         self.params = declare_parameters(self, REPLAY_PARAMS)
         self.add_on_set_parameters_callback(self._on_set)
         p = self.params
@@ -158,41 +159,36 @@ class ReplayNode(Node):
         self.reader.close()
         super().destroy_node()
 
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Get the executor and stop flag from run_nodes (:meth:`run_forever` uses them)."""
+        self.runtime = runtime
 
-def main(args: Sequence[str] | None = None) -> int:
-    """Replay until the bag ends (or, with ``loop``, until Ctrl-C / SIGTERM)."""
-    with ros_session(args) as stop:
-        return _replay(stop)
+    def run_forever(self) -> int:
+        """Wait for subscribers and ``delay_s``, replay, give the last messages a moment; 0.
 
-
-def _replay(stop: threading.Event) -> int:
-    node: ReplayNode | None = None
-    executor = SingleThreadedExecutor()
-    code = 0
-    try:
-        node = ReplayNode()
-        executor.add_node(node)
-        node.wait_for_subscribers(stop, executor)
-        end = time.monotonic() + node.params["delay_s"]
+        The loop of ``ros2 run flexlink_record replay`` (flexlink_ros.run_nodes); a signal ends
+        it early.
+        """
+        if self.runtime is None:
+            raise RuntimeError("the replay needs the runtime of run_nodes")
+        executor, stop = self.runtime.executor, self.runtime.stop
+        self.wait_for_subscribers(stop, executor)
+        end = time.monotonic() + self.params["delay_s"]
         while not stop.is_set() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
-        node.play(stop, executor)
+        self.play(stop, executor)
         # Give reliable / transient-local subscribers a moment to take the last messages.
         end = time.monotonic() + 0.2
         while not stop.is_set() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
-        node.get_logger().info(f"replayed {node.published} messages")
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError, OSError) as exc:
-        print(f"replay: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=0.5)
-    return code
+        self.get_logger().info(f"replayed {self.published} messages")
+        return 0
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Replay until the bag ends (or, with ``loop``, until Ctrl-C / SIGTERM)."""
+    # single: the replay paces itself between spin_once calls (a spin budget per message)
+    return run_nodes([ReplayNode], args, executor_kind="single")
 
 
 if __name__ == "__main__":

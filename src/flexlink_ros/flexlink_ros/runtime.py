@@ -9,6 +9,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -36,6 +37,11 @@ class NodeRuntime:
     executor: Executor
     stop: threading.Event
     side_executor: Executor | None = None
+
+
+def program_name() -> str:
+    """Return the running program's name (``plant``, ``recorder``, ...), as argparse's ``prog``."""
+    return Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "flexlink"
 
 
 def _make_executor(kind: str) -> Executor:
@@ -111,9 +117,16 @@ def run_nodes(
     thread, and a node with ``bind_runtime(runtime)`` gets a :class:`NodeRuntime` so its blocking
     callbacks can spin the first executor themselves.
 
-    A node whose ``run_forever`` attribute is a callable (the continuous plant) runs its own
-    loop instead: run_nodes calls it once, it spins both executors (``runtime.executor``,
-    ``runtime.side_executor``) and returns when ``runtime.stop`` is set.
+    A node whose ``run_forever`` attribute is a callable runs its own loop: run_nodes calls it
+    once, it spins both executors (``runtime.executor``, ``runtime.side_executor``) and returns
+    when ``runtime.stop`` is set (the continuous plant, the recorder's drain loop) or when its
+    work is done (the replay, the tuner's job). Returning ``None`` goes on spinning until a
+    signal; returning an ``int`` ends the process with that exit code.
+
+    Errors: a ``ValueError`` (the project's errors derive from it: bad parameter, bad bag, bad
+    tuning settings), rclpy's ``ParameterException`` or an ``OSError`` (unwritable path, port
+    taken) ends the process with exit code 2 and one line ``<program>: error: <message>`` on
+    stderr (``<program>`` as argparse names it: the executable's name), no traceback.
     """
     with ros_session(args) as stop:
         return _run(factories, stop, spin_period_s, on_spin, executor_kind)
@@ -149,12 +162,15 @@ def _run(
             bind = getattr(node, "bind_runtime", None)
             if bind is not None:
                 bind(runtime)
+        done: int | None = None
         for node in nodes:
             forever = getattr(node, "run_forever", None)
             if callable(forever) and not stop.is_set():
-                forever()
+                done = forever()
+        if done is not None:
+            code = int(done)
         period = spin_period_s / 2 if side_nodes else spin_period_s
-        while not stop.is_set() and rclpy.ok():
+        while done is None and not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=period)
             if side_nodes and not stop.is_set():
                 side_executor.spin_once(timeout_sec=period)
@@ -162,11 +178,11 @@ def _run(
                 on_spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
+    except (ValueError, ParameterException, OSError) as exc:
         if not stop.is_set():  # (after a signal: a consequence of the interrupted start-up)
             # bad parameters at start-up (our checks, or rclpy's range check of a -p/params-file
-            # value): one line that names the value, no traceback
-            print(f"error: {exc}", file=sys.stderr)
+            # value), a bad file: one line that names the value, no traceback
+            print(f"{program_name()}: error: {exc}", file=sys.stderr)
             code = 2
     except Exception:
         if not stop.is_set():

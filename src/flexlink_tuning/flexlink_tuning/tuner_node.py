@@ -13,21 +13,17 @@ If a recorder runs in the graph it records every episode (it records the graph's
 
 from __future__ import annotations
 
-import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from flexlink_msgs.msg import TuningProgress
-from flexlink_ros import LATCHED_QOS, ParamSpec, declare_parameters
-from flexlink_tuning.core import TuningError
+from flexlink_ros import LATCHED_QOS, NodeRuntime, ParamSpec, declare_parameters, run_nodes
 from flexlink_tuning.graph import GraphEvaluator
 from flexlink_tuning.session import tune
 from flexlink_tuning.settings import load_tuning_settings
@@ -99,11 +95,10 @@ class TunerNode(Node):
         v = self.values
         self.settings = load_tuning_settings(str(v["settings"]))
         self.pub_progress = self.create_publisher(TuningProgress, "tuning_progress", LATCHED_QOS)
-        self.executor_ = SingleThreadedExecutor(context=self.context)
-        self.executor_.add_node(self)
+        # the clients and subscriptions of the graph; spun through run_nodes' executor
         self.evaluator = GraphEvaluator(
             self,
-            self.executor_,
+            None,
             self.settings.episode,
             self.settings.fitness,
             namespace=str(v["graph_namespace"]),
@@ -111,6 +106,7 @@ class TunerNode(Node):
             timeout_s=float(v["timeout_s"]),
             settle_s=float(v["settle_s"]),
         )
+        self.stop: threading.Event | None = None
         s = self.settings
         self.max_iterations = (
             s.ga.max_generations
@@ -142,6 +138,31 @@ class TunerNode(Node):
             f"{rec['evaluations']} episodes"
         )
 
+    def bind_runtime(self, runtime: NodeRuntime) -> None:
+        """Spin run_nodes' executor in every wait of the job; stop it on run_nodes' stop flag."""
+        self.evaluator.executor = runtime.executor
+        self.stop = runtime.stop
+        self.evaluator.stop_check = self._check_stop
+
+    def _check_stop(self) -> None:
+        if self.stop is not None and self.stop.is_set():
+            raise _StoppedError
+
+    def run_forever(self) -> int:
+        """Run the job (the whole life of the node, flexlink_ros.run_nodes); the exit code.
+
+        0 when the job is done, 130 when Ctrl-C / SIGTERM stopped it (the last checkpoint is
+        kept: a restart with the same ``out_dir`` resumes).
+        """
+        try:
+            self.run_job()
+        except _StoppedError:
+            self.get_logger().info(
+                f"stopped; the checkpoint in {self.values['out_dir']} resumes the job"
+            )
+            return 130
+        return 0
+
     def run_job(self) -> dict[str, Any]:
         """Wait for the graph, run the tuning and return the summary."""
         v = self.values
@@ -163,34 +184,22 @@ class TunerNode(Node):
         return summary
 
 
-def _raise_interrupt(signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
+class _StoppedError(Exception):
+    """SIGINT/SIGTERM came during the job (raised in the job's waits)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of ``ros2 run flexlink_tuning tuner``; returns the exit code."""
-    rclpy.init(
-        args=list(args) if args is not None else None,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    node: TunerNode | None = None
-    code = 0
-    try:
-        node = TunerNode(namespace="/flexlink")
-        node.run_job()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
-    except (TuningError, ValueError, OSError) as exc:
-        print(f"tuner: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        if node is not None:
-            node.executor_.shutdown(timeout_sec=0.5)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Entry point of ``ros2 run flexlink_tuning tuner``; returns the exit code.
+
+    0 the job is done, 130 stopped by Ctrl-C / SIGTERM (resumable), 2 bad parameters or
+    settings, or the graph refused (``tuner: error: ...``).
+    """
+    return run_nodes([_tuner_in_flexlink], args)
+
+
+def _tuner_in_flexlink() -> TunerNode:
+    """Return the tuner node in ``/flexlink`` (a ``-r __ns:=`` remap still wins)."""
+    return TunerNode(namespace="/flexlink")
 
 
 if __name__ == "__main__":
