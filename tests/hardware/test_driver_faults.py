@@ -9,10 +9,13 @@ reading before the fault and none after.
 
 from __future__ import annotations
 
+import json
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
 from flexlink_record.reader import BagReader
+from flexlink_sim.tick import EpisodeStats
 from lifecycle_msgs.srv import GetState
 from plant_harness import PlantProcess, Probe
 
@@ -71,6 +74,11 @@ def test_board_fault_disables_reports_and_keeps_the_recording(fault: str, tmp_pa
         assert reset.success, reset.message
         assert not run.success
         assert f"tick {FAULT_TICK}" in run.message, run.message
+        # a fault-ended episode answers with the whole statistics, as any other episode
+        stats = json.loads(run.message)
+        assert list(stats) == [f.name for f in fields(EpisodeStats)], stats
+        assert stats["success"] is False and stats["ticks"] == FAULT_TICK, stats
+        assert stats["reason"].startswith(f"tick {FAULT_TICK}") and stats["mode"] == "lockstep"
         ticks = {m.tick for m in rec.encoder}
         assert max(ticks) == FAULT_TICK - 1
 

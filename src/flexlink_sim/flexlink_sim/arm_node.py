@@ -426,9 +426,6 @@ class ArmNode(Node):
         self.get_logger().info("continuous: the 1 kHz loop runs from now until shutdown")
         stats = self.run_episode(sys.maxsize, wait_for_drive=False)
         reason = stats["reason"] or "ok"
-        if "lateness_us" not in stats:  # ended by a fault: no timing statistics
-            self.get_logger().info(f"continuous loop ended after {stats['ticks']} ticks ({reason})")
-            return
         self.get_logger().info(
             f"continuous loop ended after {stats['ticks']} ticks ({reason}): "
             f"late {stats['late_ticks']}, overruns {stats['overrun_ticks']}, wake-up lateness "
@@ -761,10 +758,11 @@ class ArmNode(Node):
         ``encoder`` subscriber have matched this node (:meth:`unmatched_ends`, at most
         ``match_timeout_s``).
 
-        An :class:`ArmError` ends the episode: :meth:`on_arm_fault` latches it and the result
-        has ``success``, ``reason``, ``mode``, ``dt_s``, ``ticks``, ``late_ticks`` and
-        ``wall_time_s`` only. After any episode the IO goes :meth:`ArmIO.idle` (a real DAC
-        holds its last value).
+        An :class:`ArmError` ends the episode: :meth:`on_arm_fault` latches it, and the
+        statistics (the same keys) cover the ticks that ran, with ``success`` false and the
+        fault as ``reason``. After an episode that ended without a fault the IO goes
+        :meth:`ArmIO.idle` (a real DAC holds its last value); a fault has stopped it already
+        (:meth:`ArmIO.safe_stop`).
         """
         rt = self.runtime
         if rt is None:
@@ -787,6 +785,7 @@ class ArmNode(Node):
         self.sim_offset_ns = self.last_stamp_ns + self.dt_ns
         before = dict(self.counters)
         t_start = time.perf_counter()
+        faulted = False
         try:
             if self.mode == "lockstep":
                 ticks, reason = self._lockstep(rt, n_ticks)
@@ -795,21 +794,14 @@ class ArmNode(Node):
                 with fifo_scheduling(priority) as refused:
                     if refused is not None:
                         self.get_logger().warning(refused, once=True)
+                    fifo = priority > 0 and refused is None
+                    self.scheduling = f"SCHED_FIFO {priority}" if fifo else "normal"
                     ticks, reason = self._realtime(rt, n_ticks)
-                fifo = priority > 0 and refused is None
-                self.scheduling = f"SCHED_FIFO {priority}" if fifo else "normal"
             self.io.idle()
         except ArmError as exc:
+            # the arm is stopped (latched); the statistics cover the ticks that ran
             self.on_arm_fault(f"tick {self.tick}: {exc}")
-            return {
-                "success": False,
-                "reason": self.fault,
-                "mode": self.mode,
-                "dt_s": self.dt_s,
-                "ticks": self.tick,
-                "late_ticks": 0,
-                "wall_time_s": time.perf_counter() - t_start,
-            }
+            ticks, reason, faulted = self.tick, str(self.fault), True
         finally:
             self.running = False
         wall = time.perf_counter() - t_start
@@ -839,7 +831,7 @@ class ArmNode(Node):
             loop_latency_us=percentiles_us(self.loop_latency[:n]),
         )
         self.last_stats = stats
-        if reason:
+        if reason and not faulted:  # (a fault is logged when latched)
             self.get_logger().error(f"episode ended early at tick {ticks}: {reason}")
         return stats.as_dict()
 
