@@ -21,6 +21,8 @@ from typing import Any
 
 import yaml
 
+from flexlink_sim.config import config_dirs, config_file
+
 __all__ = [
     "AmplifierParams",
     "DampingParams",
@@ -419,25 +421,6 @@ _SECTIONS: dict[str, type] = {
 }
 
 
-def _config_dirs() -> list[Path]:
-    dirs: list[Path] = []
-    env = os.environ.get("FLEXLINK_CONFIG_DIR")
-    if env:
-        dirs.append(Path(env))
-    for parent in Path(__file__).resolve().parents:
-        if (parent / "config").is_dir():
-            dirs.append(parent / "config")
-    try:
-        from ament_index_python.packages import (  # noqa: PLC0415 (optional dependency)
-            get_package_share_directory,
-        )
-
-        dirs.append(Path(get_package_share_directory("flexlink_bringup")) / "config")
-    except Exception:  # ament index absent or flexlink_bringup not installed
-        pass
-    return dirs
-
-
 def preset_path(name_or_path: str | os.PathLike[str]) -> Path:
     """Resolve a preset name or path to the YAML file.
 
@@ -445,9 +428,9 @@ def preset_path(name_or_path: str | os.PathLike[str]) -> Path:
     ----------
     name_or_path : str or path-like
         A file path (anything with a ``.yaml``/``.yml`` suffix or a path separator) or a preset
-        name such as ``"link2"``, looked up as ``<dir>/<name>.yaml`` in ``$FLEXLINK_CONFIG_DIR``,
-        then in the nearest ``config/`` directory above this file, then in the ament share
-        directory of ``flexlink_bringup``.
+        name such as ``"link2"``, looked up as ``<name>.yaml`` by
+        :func:`flexlink_sim.config.config_file` (``$FLEXLINK_CONFIG_DIR``, the installed
+        ``config/`` of ``flexlink_bringup``, the source tree's ``config/``).
 
     Returns
     -------
@@ -470,13 +453,13 @@ def preset_path(name_or_path: str | os.PathLike[str]) -> Path:
         if not path.is_file():
             raise PresetError(f"preset file {path} does not exist")
         return path
-    tried = []
-    for directory in _config_dirs():
-        candidate = directory / f"{text}.yaml"
-        tried.append(str(candidate))
-        if candidate.is_file():
-            return candidate
-    raise PresetError(f"preset {text!r} not found; looked in: {', '.join(tried) or 'nowhere'}")
+    tried = [str(d / f"{text}.yaml") for d in config_dirs()]
+    try:
+        return config_file(f"{text}.yaml")
+    except FileNotFoundError:
+        raise PresetError(
+            f"preset {text!r} not found; looked in: {', '.join(tried) or 'nowhere'}"
+        ) from None
 
 
 def _check_value(section: str, f: Any, raw: Any, where: str) -> Any:

@@ -143,8 +143,8 @@ class TuningSettings:
 def tuning_settings_path(name_or_path: str | os.PathLike[str] = "tuning") -> Path:
     """Resolve ``tuning`` (or a path) to a settings file.
 
-    Looked up like a physical preset: ``$FLEXLINK_CONFIG_DIR``, the nearest ``config/``, the
-    ``flexlink_bringup`` share directory (:func:`flexlink_sim.params.preset_path`).
+    Looked up like a physical preset (:func:`flexlink_sim.params.preset_path`, the one config
+    lookup :func:`flexlink_sim.config.config_file`).
     """
     try:
         return preset_path(name_or_path)
