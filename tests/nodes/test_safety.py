@@ -368,6 +368,7 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
                 foreign_sent[0] += 1
                 pub.publish(
                     MotorDrive(
+                        header=msg.header,
                         tick=msg.tick + 100_000,
                         mode=MotorDrive.MODE_CURRENT,
                         current_a=2.0,
@@ -376,6 +377,7 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
                 )
                 return
             d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
+            d.header.stamp = msg.header.stamp
             pub.publish(d)
 
         _drive_the_plant_from(graph, probe, pub, on_encoder)
@@ -387,5 +389,52 @@ def test_a_drive_for_a_tick_not_yet_published_is_ignored(tmp_path: Path) -> None
         assert np.abs(angles).max() < 1e-9, "the foreign 2 A drive moved the hub"
         assert foreign_sent[0] == 10
         assert 1 <= result.stats["foreign_drives"] <= 10, json.dumps(result.stats)
+    finally:
+        graph.close()
+
+
+def test_a_drive_of_an_earlier_episode_is_ignored_even_for_a_tick_already_published(
+    tmp_path: Path,
+) -> None:
+    """A drive stamped in the previous episode never acts, whatever its tick (lockstep).
+
+    The test plays the amplifier: episode 1 is answered with 0 A; in episode 2, ticks 5..24
+    are first answered by a 2 A drive that carries the same tick and episode 1's stamp of that
+    tick (a copy still queued from before the reset, e.g. a cached answer to a resend), then
+    by the right 0 A answer. The lockstep plant applies the first drive it takes for a tick:
+    taking the copy would move the hub. Every reading of an episode is stamped after the last
+    of the previous one (sim time never runs backwards), so the copy answers no reading of
+    episode 2 and is counted as ``foreign_drives``.
+    """
+    graph = start_graph(tmp_path, nodes=("plant",), mode="lockstep", wait=False)
+    try:
+        probe = graph.node("old_stamp_probe")
+        pub = probe.create_publisher(MotorDrive, "motor_drive", COMMAND_QOS)
+        first_stamps: dict[int, Any] = {}
+        episode = [1]
+
+        def on_encoder(msg: EncoderReading) -> None:
+            if episode[0] == 1:
+                first_stamps.setdefault(msg.tick, msg.header.stamp)
+            elif 5 <= msg.tick < 25 and msg.tick in first_stamps:
+                old = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=2.0)
+                old.enabled = True
+                old.header.stamp = first_stamps[msg.tick]
+                pub.publish(old)
+            d = MotorDrive(tick=msg.tick, mode=MotorDrive.MODE_CURRENT, current_a=0.0, enabled=True)
+            d.header.stamp = msg.header.stamp
+            pub.publish(d)
+
+        _drive_the_plant_from(graph, probe, pub, on_encoder)
+        for n in (1, 2):
+            episode[0] = n
+            graph.client.reset(graph.executor, setpoint_rad=0.0, duration_s=0.1)
+            result = graph.client.run(graph.executor, duration_s=0.1, check=graph.check_alive)
+            assert result.success, result.message
+        assert len(first_stamps) >= 25
+        assert result.tick.size > 0 and np.abs(result.hub_angle_rad).max() < 1e-9, (
+            "a drive of the previous episode moved the hub"
+        )
+        assert result.stats["foreign_drives"] >= 1, json.dumps(result.stats)
     finally:
         graph.close()

@@ -84,7 +84,7 @@ from flexlink_ros import (
 )
 from flexlink_sim.arm_io import ArmError, ArmIO, ArmSample
 from flexlink_sim.params import PlantParams, load_preset
-from flexlink_sim.tick import EPISODE_COUNTERS, EpisodeStats, to_stamp
+from flexlink_sim.tick import EPISODE_COUNTERS, EpisodeStats, stamp_ns, to_stamp
 
 __all__ = ["CONTINUOUS_REFUSAL", "PLANT_PARAMS", "STOPPED", "ArmNode"]
 
@@ -327,6 +327,8 @@ class ArmNode(Node):
         # Newest tick whose readings went out in this episode: a drive for a later tick can only
         # be left over from an earlier episode and is ignored.
         self.published_tick = -1
+        # The last stamp before this episode [ns]: every reading of the episode is stamped later.
+        self.episode_floor_ns = self.last_stamp_ns
         self.pub_time: np.ndarray = np.zeros(0)
         self.loop_latency: np.ndarray = np.zeros(0)
         self.lateness: np.ndarray = np.zeros(0)
@@ -482,7 +484,9 @@ class ArmNode(Node):
             value = 0.0
         if not self.running:
             return
-        if tick > self.published_tick:
+        if tick > self.published_tick or stamp_ns(msg.header.stamp) <= self.episode_floor_ns:
+            # answers no reading of this episode: a tick not published yet, or a stamp of an
+            # earlier episode (stamps never run backwards; a drive carries its reading's stamp)
             self.counters["foreign_drives"] += 1
             return
         if tick < self.drive_tick and not msg.fault:
@@ -529,7 +533,6 @@ class ArmNode(Node):
         elif (refused := self.arm_refusal()) is not None:
             response.message = refused
         else:
-            t0 = time.perf_counter()
             try:
                 (reached,) = self.io.reset((theta0,), self.stopping)
             except ArmError as exc:
@@ -537,8 +540,6 @@ class ArmNode(Node):
                 response.message = self.fault
                 self.get_logger().warning(f"reset_episode refused: {response.message}")
                 return response
-            if time.perf_counter() - t0 > self.dt_s:
-                self._drain_topics()
             self.tick = 0
             self.duration_s = duration
             self.setpoint_rad = setpoint
@@ -553,20 +554,6 @@ class ArmNode(Node):
         if not response.success:
             self.get_logger().warning(f"reset_episode refused: {response.message}")
         return response
-
-    def _drain_topics(self, budget_s: float = 0.02) -> None:
-        """Process what queued on the topics while a reset blocked them, before the episode.
-
-        E.g. a drive answering a tick of the previous episode: handled now, while no episode runs,
-        it is ignored; handled after ``run_episode`` started, it would make every new drive look
-        stale (its tick is higher).
-        """
-        rt = self.runtime
-        if rt is None:
-            return
-        end = time.perf_counter() + budget_s
-        while time.perf_counter() < end:
-            rt.executor.spin_once(timeout_sec=0.002)
 
     def _publish_setpoint(self) -> None:
         self.pub_setpoint.publish(
@@ -781,7 +768,9 @@ class ArmNode(Node):
         self.sent = {}
         self.running = True
         self.counters["episodes"] += 1
-        # Sim time carries on from the last stamp, so /clock never runs backwards.
+        # Sim time carries on from the last stamp, so /clock never runs backwards; a drive
+        # stamped at or before it answers an earlier episode (queued while a reset blocked).
+        self.episode_floor_ns = self.last_stamp_ns
         self.sim_offset_ns = self.last_stamp_ns + self.dt_ns
         before = dict(self.counters)
         t_start = time.perf_counter()
