@@ -11,12 +11,12 @@
     preset: quanser_stage2     # config/quanser_stage2.yaml: the rig as built (thesis presets: link1, link2; flexlink up --preset); plant or driver, amplifier (current limits), controller (L, limit switches)
     sample_rate_hz: 1000.0     # thesis: 1 kHz (1 ms sample time)
     diagnostics_period_s: 1.0
+    drive: current             # motor_drive carries i_ref [A] (linear current amplifier): plant or driver, amplifier
 /flexlink/plant:
   ros__parameters:
     model: amm                 # amm | fem
     n_modes: 2                 # thesis: 2 assumed modes
     n_elements: 1              # thesis: 1 finite element
-    drive: current             # motor_drive carries i_ref [A] (linear current amplifier)
     mode: realtime             # realtime | lockstep (flexlink up --mode)
     continuous: false          # true: the 1 kHz loop runs from start-up, no episodes (realtime)
     noise_seed: 0              # seeded strain-gauge noise; -1 = noise-free sensors
@@ -32,7 +32,6 @@
     late_threshold_s: 0.0005
 /flexlink/amplifier:
   ros__parameters:
-    mode: current              # must match the plant's drive (tests/nodes/test_config.py)
     watchdog_timeout_s: 0.01   # issue 4: 10 ms
     command_limit_v: 10.0      # Q8 DAC range +-10 V
     start_enabled: true

@@ -30,15 +30,21 @@ BUILTIN = {"use_sim_time"}
 
 
 def _check_against_schema(path: Path) -> None:
+    """Every key is a parameter of the node it names (of one at least under a wildcard, as ROS
+    gives a node only the wildcard values it declares) and passes that node's schema."""
     for node, values in load_params_file(path).items():
         targets = [k for k in SCHEMAS if _key_matches(node, k)]
         assert targets, f"{path.name}: {node!r} names no graph node"
+        for key in values:
+            owners = [t for t in targets if any(s.name == key for s in SCHEMAS[t])]
+            assert key in BUILTIN or owners, f"{path.name}: {node} has no parameter {key!r}"
+            if "*" not in node:
+                assert key in BUILTIN or owners == targets
         for target in targets:
             specs = {s.name: s for s in SCHEMAS[target]}
             for key, value in values.items():
-                if key in BUILTIN:
+                if key in BUILTIN or key not in specs:
                     continue
-                assert key in specs, f"{path.name}: {target} has no parameter {key!r}"
                 reason = specs[key].check(value)
                 assert reason is None, f"{path.name}: {reason}"
                 assert type(value) is type(specs[key].default), (
@@ -51,10 +57,10 @@ def test_graph_yaml_keys_and_values_match_the_schemas() -> None:
     _check_against_schema(path)
     data = load_params_file(path)
     assert set(data) == {*SCHEMAS, "/flexlink/**"}  # graph-wide values under the wildcard
-    for key in ("preset", "sample_rate_hz", "diagnostics_period_s"):  # one value for one thing
+    # one value for one thing: the plant's drive is the amplifier's (its former name mode unset)
+    for key in ("preset", "sample_rate_hz", "diagnostics_period_s", "drive"):
         assert [node for node, values in data.items() if key in values] == ["/flexlink/**"]
-    # the plant's drive and the amplifier's mode must agree
-    assert data["/flexlink/plant"]["drive"] == data["/flexlink/amplifier"]["mode"]
+    assert "mode" not in data["/flexlink/amplifier"]
 
 
 @pytest.mark.parametrize(
@@ -124,3 +130,16 @@ def test_the_fastdds_profile_sizes_the_shared_memory_transport() -> None:
              for d in root.iterfind(".//p:transport_descriptor", ns)}  # fmt: skip
     # the transports of Fast DDS's own default
     assert sorted(str(types[t]) for t in used if t) == ["SHM", "UDPv4"]
+
+
+def test_the_amplifiers_former_parameter_name_mode_still_chooses_its_drive() -> None:
+    """``drive`` is the plant's name; ``mode`` (deprecated) wins when set, with a warning."""
+    from flexlink_sim.amplifier_node import effective_drive  # noqa: PLC0415
+
+    assert effective_drive("current", "") == ("current", None)
+    assert effective_drive("voltage", "") == ("voltage", None)
+    drive, warning = effective_drive("current", "voltage")
+    assert drive == "voltage" and warning is not None
+    assert "drive:=voltage" in warning and "'current'" in warning  # names the conflict
+    drive, warning = effective_drive("voltage", "voltage")
+    assert drive == "voltage" and warning is not None and "conflict" not in warning

@@ -53,7 +53,7 @@ def offline_episode(files: list[Path]):
         derivative_cutoff_hz=float(ctrl_p["derivative_cutoff_hz"]),
         output_limit_v=float(ctrl_p["output_limit_v"]),
     )
-    amplifier = Amplifier(params.amplifier, mode=amp_p["mode"], batch=1, dt_s=dt)
+    amplifier = Amplifier(params.amplifier, mode=amp_p["drive"], batch=1, dt_s=dt)
     rec = simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
     return rec, params.link.length_m
 

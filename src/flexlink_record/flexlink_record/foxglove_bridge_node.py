@@ -183,7 +183,7 @@ class FoxgloveBridgeNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("foxglove_bridge", **kwargs)
-        self._values = declare_parameters(self, PARAMS)
+        self.values = declare_parameters(self, PARAMS)
         self.add_on_set_parameters_callback(partial(validate_parameters, PARAMS))
         self._fox_context = foxglove.Context()
         self._channels = TopicChannels(self._fox_context)
@@ -202,14 +202,14 @@ class FoxgloveBridgeNode(Node):
         self._server = start_bridge_server(
             self._listener,
             context=self._fox_context,
-            host=str(self._values["host"]),
-            port=int(self._values["port"]),
-            message_backlog=int(self._values["message_backlog"]),
+            host=str(self.values["host"]),
+            port=int(self.values["port"]),
+            message_backlog=int(self.values["message_backlog"]),
         )
-        self._timer = self.create_timer(float(self._values["discovery_period_s"]), self._on_timer)
-        lower_priority(int(self._values["nice"]))
+        self._timer = self.create_timer(float(self.values["discovery_period_s"]), self._on_timer)
+        lower_priority(int(self.values["nice"]))
         self.get_logger().info(
-            f"Foxglove WebSocket server on ws://{self._values['host']}:{self._server.port}"
+            f"Foxglove WebSocket server on ws://{self.values['host']}:{self._server.port}"
         )
         self._on_timer()
 

@@ -262,9 +262,9 @@ class RecorderNode(Node):
     def __init__(self, *, node_name: str = "recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.runtime: NodeRuntime | None = None
-        self.params = declare_parameters(self, RECORDER_PARAMS)
+        self.values = declare_parameters(self, RECORDER_PARAMS)
         self.add_on_set_parameters_callback(self._on_set)
-        p = self.params
+        p = self.values
         self.filter = TopicFilter.from_lists(p["include"], p["exclude"])
         options = WriterOptions(
             chunk_size_bytes=p["chunk_size_bytes"],
@@ -388,7 +388,7 @@ class RecorderNode(Node):
             reliability, durability = subscription_policy(profiles)
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
-                depth=self.params["queue_depth"],
+                depth=self.values["queue_depth"],
                 reliability=_POLICY[reliability],
                 durability=_POLICY[durability],
             )
@@ -426,8 +426,8 @@ class RecorderNode(Node):
         return {t: c.total for t, c in self._lost.items() if c is not None}
 
     def _query_parameters(self) -> None:
-        space = self.params["parameter_namespace"].rstrip("/")
-        if not self.params["parameter_namespace"]:
+        space = self.values["parameter_namespace"].rstrip("/")
+        if not self.values["parameter_namespace"]:
             return
         me = self.get_fully_qualified_name()
         for name, namespace in self.get_node_names_and_namespaces():
@@ -586,10 +586,10 @@ class RecorderNode(Node):
             # cyclic collector and make its passes rare, so no collection pauses the drain.
             gc.freeze()
             gc.set_threshold(100_000, 50, 100)
-            period = float(self.params["drain_period_s"])
+            period = float(self.values["drain_period_s"])
             next_drain = time.monotonic() + period
             next_housekeeping = 0.0
-            discovery_period = float(self.params["discovery_period_s"])
+            discovery_period = float(self.values["discovery_period_s"])
             next_discovery = time.monotonic() + discovery_period
             while not stop.is_set() and self.failed is None and rclpy.ok():
                 now = time.monotonic()

@@ -84,9 +84,9 @@ class ReplayNode(Node):
     def __init__(self, *, node_name: str = "replay", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.runtime: NodeRuntime | None = None
-        self.params = declare_parameters(self, REPLAY_PARAMS)
+        self.values = declare_parameters(self, REPLAY_PARAMS)
         self.add_on_set_parameters_callback(self._on_set)
-        p = self.params
+        p = self.values
         if not p["bag"]:
             raise BagError("parameter bag is empty: give the bag to replay (-p bag:=runs/<bag>)")
         self.reader = BagReader(p["bag"])
@@ -119,7 +119,7 @@ class ReplayNode(Node):
 
     def wait_for_subscribers(self, stop: threading.Event, executor: Any) -> None:
         """Wait (spinning) until each replayed topic has a subscriber, at most the timeout."""
-        deadline = time.monotonic() + self.params["wait_for_subscribers_s"]
+        deadline = time.monotonic() + self.values["wait_for_subscribers_s"]
         while not stop.is_set() and time.monotonic() < deadline:
             if all(p.get_subscription_count() > 0 for p in self.publishers_by_topic.values()):
                 return
@@ -127,7 +127,7 @@ class ReplayNode(Node):
 
     def play(self, stop: threading.Event, executor: Any) -> None:
         """Replay the bag (and again while ``loop``) until done or ``stop`` is set."""
-        period_ns = round(1e9 / self.params["clock_rate_hz"])
+        period_ns = round(1e9 / self.values["clock_rate_hz"])
         # Read the whole window first: decompressing a chunk mid-playback would stall the
         # timing by milliseconds (and a reader thread would take the GIL for as long).
         plan = list(self.schedule)
@@ -151,7 +151,7 @@ class ReplayNode(Node):
                 self.publishers_by_topic[message.topic].publish(message.data)
                 self.published += 1
             self.passes += 1
-            if not self.params["loop"]:
+            if not self.values["loop"]:
                 return
 
     def destroy_node(self) -> None:
@@ -173,7 +173,7 @@ class ReplayNode(Node):
             raise RuntimeError("the replay needs the runtime of run_nodes")
         executor, stop = self.runtime.executor, self.runtime.stop
         self.wait_for_subscribers(stop, executor)
-        end = time.monotonic() + self.params["delay_s"]
+        end = time.monotonic() + self.values["delay_s"]
         while not stop.is_set() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
         self.play(stop, executor)

@@ -3,7 +3,8 @@
 Answers every ``motor_voltage`` (tick j) with one ``motor_drive`` (tick j) computed by
 :class:`flexlink_sim.amplifier.Amplifier` (batch of 1): the Quanser linear current amplifier
 (0.5 A/V, peak/continuous current limits; the 28 V compliance is applied by the plant, which knows
-the back-EMF) or the voltage-amplifier option (``mode`` parameter).
+the back-EMF) or the voltage-amplifier option (``drive`` parameter, as the plant's; ``mode`` is
+its deprecated former name).
 
 Safety, in this order (docs/graph.md):
 
@@ -65,7 +66,7 @@ _Answer = tuple[int, TimeMsg, float, float, bool, str]
 #: How many recent normal answers are kept for repeated ticks.
 _CACHE = 8
 
-__all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "main"]
+__all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "effective_drive", "main"]
 
 #: Parameter schema of the amplifier node.
 AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
@@ -73,10 +74,18 @@ AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
         "preset", "link1", "physical preset with the amplifier data (Table 3.4)", read_only=True
     ),
     ParamSpec(
-        "mode",
+        "drive",
         "current",
-        "current: linear current amplifier (0.5 A/V); voltage: the voltage-amplifier option",
+        "what motor_drive carries, as the plant's drive: current (linear current amplifier, "
+        "0.5 A/V) or voltage (the voltage-amplifier option); one graph-wide key in graph.yaml",
         choices=("current", "voltage"),
+        read_only=True,
+    ),
+    ParamSpec(
+        "mode",
+        "",
+        "deprecated: the former name of drive (empty: not set); when set it wins, with a warning",
+        choices=("", "current", "voltage"),
         read_only=True,
     ),
     ParamSpec(
@@ -129,6 +138,22 @@ AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
+def effective_drive(drive: str, mode: str) -> tuple[str, str | None]:
+    """Return the amplifier's drive (``current`` or ``voltage``) and a deprecation warning.
+
+    ``drive`` is the parameter (the plant's name for the same choice, one graph-wide key);
+    ``mode`` its former name, empty when not set. A set ``mode`` wins, so that a script or
+    parameter file written for the old name keeps its meaning; the warning says so (and names a
+    conflict with ``drive``).
+    """
+    if not mode:
+        return drive, None
+    conflict = f" (drive is {drive!r}: {mode!r} is used)" if mode != drive else ""
+    return mode, (
+        f"parameter mode is deprecated: set drive:={mode} instead (the plant's name){conflict}"
+    )
+
+
 class AmplifierNode(Node):
     """The amplifier model between ``motor_voltage`` and ``motor_drive``."""
 
@@ -141,17 +166,20 @@ class AmplifierNode(Node):
         from flexlink_sim.params import load_preset  # noqa: PLC0415
 
         v = self.values
+        self.drive, deprecated = effective_drive(str(v["drive"]), str(v["mode"]))
+        if deprecated is not None:
+            self.get_logger().warning(deprecated)
         params = load_preset(str(v["preset"]))
         self.amp = Amplifier(
             params.amplifier,
-            mode=str(v["mode"]),  # type: ignore[arg-type]
+            mode=self.drive,  # type: ignore[arg-type]
             batch=1,
             dt_s=1.0 / float(v["sample_rate_hz"]),
         )
         self._watchdog_cls = Watchdog
         self.watchdog = Watchdog(float(v["watchdog_timeout_s"]))
         self.mode_code = (
-            MotorDrive.MODE_CURRENT if v["mode"] == "current" else MotorDrive.MODE_VOLTAGE
+            MotorDrive.MODE_CURRENT if self.drive == "current" else MotorDrive.MODE_VOLTAGE
         )
         self.command_limit_v = float(v["command_limit_v"])
         self.graph_id = int(v["graph_id"])
@@ -357,7 +385,12 @@ class AmplifierNode(Node):
     def _publish_diagnostics(self) -> None:
         values: dict[str, Any] = dict(self.counters)
         values.update(
-            {"enabled": self.enabled, "fault": self.fault or "none", "mode": self.values["mode"]}
+            {
+                "enabled": self.enabled,
+                "fault": self.fault or "none",
+                "drive": self.drive,
+                "mode": self.drive,  # the former name of drive
+            }
         )
         rejected = self.counters["rejected_nonfinite"] + self.counters["rejected_out_of_range"]
         if self.fault:
