@@ -2,8 +2,8 @@
 
 ros2cli and launch are not on PyPI. When a separate venv with them exists (built by the
 project's checking tool into ``$HOME/.cache/flexlink-ros2cli``, or ``FLEXLINK_ROS2CLI_ROOT``),
-this test builds the workspace into its own build/install base with that venv's colcon and
-drives it with ``ros2 pkg``, ``ros2 interface``, ``ros2 launch``, ``ros2 topic`` and
+these tests build the workspace once into their own build/install base with that venv's colcon
+and drive it with ``ros2 pkg``, ``ros2 interface``, ``ros2 launch``, ``ros2 topic`` and
 ``ros2 param``, exactly as on a full ROS install. Without that venv it is skipped: a user's
 clone does not need it. ``.ci/run`` builds it (``../shared/tools/ros2cli/setup.sh``) and sets
 ``FLEXLINK_REQUIRE_ROS2CLI=1``: then a missing venv fails instead of skipping.
@@ -43,7 +43,7 @@ def test_the_ros2cli_venv_is_there() -> None:
     assert (VERIFY_ROOT / "env.sh").exists(), f"no ros2cli venv at {VERIFY_ROOT}"
 
 
-SCRIPT = r"""
+BUILD_SCRIPT = r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
 # What rosdep would install on a full ROS install (package.xml exec_depends python3-scipy, ...),
@@ -57,7 +57,75 @@ cd "$REPO"
 colcon_build --base-paths src --build-base "$WORK/build" --install-base "$WORK/install" \
   --event-handlers console_direct- > "$WORK/colcon.log" 2>&1 \
   || { tail -30 "$WORK/colcon.log"; exit 1; }
-source "$WORK/install/setup.bash"
+"""
+
+
+def _base_env(work: Path) -> dict[str, str]:
+    """The environment of a script: the ros2cli venv's, nothing of this test process's ROS."""
+    return {
+        "HOME": str(Path.home()),
+        "PATH": "/usr/local/bin:/usr/bin:/bin",
+        "VERIFY_ROOT": str(VERIFY_ROOT),
+        "REPO": str(ROOT),
+        "WORK": str(work),
+        "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+
+
+@pytest.fixture(scope="module")
+def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The workspace built once with the ros2cli venv's colcon (flexlink_msgs' C/C++ type
+    support: ~1 min on an idle 2-core machine, 6-8 min when six other test runs share it)."""
+    work = tmp_path_factory.mktemp("ros2ws")
+    result = subprocess.run(
+        ["bash", "-c", BUILD_SCRIPT],
+        env=_base_env(work),
+        capture_output=True,
+        text=True,
+        timeout=1080,
+        check=False,
+    )
+    assert result.returncode == 0, (result.stdout + result.stderr)[-4000:]
+    return work / "install"
+
+
+def _run(script: str, work: Path, install: Path, timeout_s: float) -> str:
+    """Run ``script`` (bash) with the built workspace; return its output (asserted exit 0).
+
+    The launch it starts runs in its own session: it is never left behind, whatever happened.
+    """
+    env = {**_base_env(work), "INSTALL": str(install)}
+    try:
+        result = subprocess.run(
+            ["bash", "-c", script],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            check=False,
+        )
+    finally:
+        pid_file = work / "launch.pid"
+        if pid_file.exists():
+            with contextlib.suppress(ProcessLookupError, ValueError):
+                os.killpg(int(pid_file.read_text()), signal.SIGKILL)
+        subprocess.run(
+            ["bash", "-c", 'source "$VERIFY_ROOT/env.sh"; ros2 daemon stop'],
+            env=env,
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
+    out = result.stdout + result.stderr
+    assert result.returncode == 0, out[-4000:]
+    return out
+
+
+SCRIPT = r"""
+set -eo pipefail
+source "$VERIFY_ROOT/env.sh"
+source "$INSTALL/setup.bash"
 echo "== executables"; ros2 pkg executables flexlink_sim; ros2 pkg executables flexlink_control
 echo "== interface"; ros2 interface show flexlink_msgs/msg/EncoderReading
 cd "$WORK"
@@ -102,43 +170,10 @@ echo "== done"
 """
 
 
-# A hang guard, not a speed check: the script colcon-builds the whole workspace (flexlink_msgs'
-# C/C++ type support) before it starts anything, ~1 min on an idle 2-core machine, 6-8 min when
-# six other test runs share it.
-@pytest.mark.timeout(1200)
-def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
-    env = {
-        "HOME": str(Path.home()),
-        "PATH": "/usr/local/bin:/usr/bin:/bin",
-        "VERIFY_ROOT": str(VERIFY_ROOT),
-        "REPO": str(ROOT),
-        "WORK": str(tmp_path),
-        "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-    }
-    try:
-        result = subprocess.run(
-            ["bash", "-c", SCRIPT],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=1080,
-            check=False,
-        )
-    finally:  # the launch runs in its own session: never leave it behind, whatever happened
-        pid_file = tmp_path / "launch.pid"
-        if pid_file.exists():
-            with contextlib.suppress(ProcessLookupError, ValueError):
-                os.killpg(int(pid_file.read_text()), signal.SIGKILL)
-        subprocess.run(
-            ["bash", "-c", 'source "$VERIFY_ROOT/env.sh"; ros2 daemon stop'],
-            env=env,
-            capture_output=True,
-            timeout=60,
-            check=False,
-        )
-    out = result.stdout + result.stderr
-    assert result.returncode == 0, out[-4000:]
+# A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)
+@pytest.mark.timeout(2100)
+def test_ros2_run_launch_topic_param(tmp_path: Path, install: Path) -> None:
+    out = _run(SCRIPT, tmp_path, install, 900)
     assert "flexlink_sim plant" in out and "flexlink_sim amplifier" in out
     assert "flexlink_control controller" in out
     assert "float64 angle_rad" in out
@@ -146,7 +181,7 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
     # the launch's default preset is flexlink up's (quanser_stage2): its motor-shaft encoder
     counts = load_preset("quanser_stage2").encoder.counts_per_rev
     assert f"counts_per_rev: {counts}" in out, out[-4000:]
-    profile = tmp_path / "install" / "flexlink_bringup" / "share" / "flexlink_bringup" / "config"
+    profile = install / "flexlink_bringup" / "share" / "flexlink_bringup" / "config"
     assert f"FASTRTPS_DEFAULT_PROFILES_FILE={profile / 'fastdds.xml'}" in out
     assert "success=True" in out and "ticks=3000" in out
     gains = yaml.safe_load((ROOT / "config" / "gains" / "quanser_stage2_ga.yaml").read_text())
@@ -159,14 +194,7 @@ def test_ros2_run_launch_topic_param(tmp_path: Path) -> None:
 CONTINUOUS_SCRIPT = r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
-python -c "import scipy, yaml, psutil" 2>/dev/null || \
-  pip install -q --disable-pip-version-check scipy pyyaml psutil 2>&1 \
-  | grep -v '^WARNING: Location' || true
-cd "$REPO"
-colcon_build --base-paths src --build-base "$WORK/build" --install-base "$WORK/install" \
-  --event-handlers console_direct- > "$WORK/colcon.log" 2>&1 \
-  || { tail -30 "$WORK/colcon.log"; exit 1; }
-source "$WORK/install/setup.bash"
+source "$INSTALL/setup.bash"
 cd "$WORK"
 # the default: continuous, streaming from start-up, no service call
 setsid ros2 launch flexlink_bringup sim.launch.py record:=false > "$WORK/launch.log" 2>&1 &
@@ -227,41 +255,11 @@ echo "== done"
 """
 
 
-@pytest.mark.timeout(900)  # the colcon build alone took more than 5 min on the loaded machine
-def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
+# A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)
+@pytest.mark.timeout(2100)
+def test_ros2_launch_continuous_param_echo_action(tmp_path: Path, install: Path) -> None:
     """The default launch streams at 1 kHz; ros2 param set and ros2 action send_goal move it."""
-    env = {
-        "HOME": str(Path.home()),
-        "PATH": "/usr/local/bin:/usr/bin:/bin",
-        "VERIFY_ROOT": str(VERIFY_ROOT),
-        "REPO": str(ROOT),
-        "WORK": str(tmp_path),
-        "ROS_DOMAIN_ID": os.environ["ROS_DOMAIN_ID"],
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-    }
-    try:
-        result = subprocess.run(
-            ["bash", "-c", CONTINUOUS_SCRIPT],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=850,
-            check=False,
-        )
-    finally:  # the launch runs in its own session: never leave it behind, whatever happened
-        pid_file = tmp_path / "launch.pid"
-        if pid_file.exists():
-            with contextlib.suppress(ProcessLookupError, ValueError):
-                os.killpg(int(pid_file.read_text()), signal.SIGKILL)
-        subprocess.run(
-            ["bash", "-c", 'source "$VERIFY_ROOT/env.sh"; ros2 daemon stop'],
-            env=env,
-            capture_output=True,
-            timeout=60,
-            check=False,
-        )
-    out = result.stdout + result.stderr
-    assert result.returncode == 0, out[-4000:]
+    out = _run(CONTINUOUS_SCRIPT, tmp_path, install, 850)
     rates = [float(m) for m in re.findall(r"average rate: ([0-9.]+)", out)]
     assert rates, out[-4000:]
     # ros2 topic hz, a Python subscriber, under-counts when it falls behind on a busy machine
@@ -291,6 +289,68 @@ def test_ros2_launch_continuous_param_echo_action(tmp_path: Path) -> None:
     assert "settled: true" in last and "SUCCEEDED" in last, out[-4000:]
     settling = re.search(r"\n\s*settling_time_s: ([0-9.e-]+)\n", last)  # NaN without a step
     assert settling is None or 0.0 < float(settling.group(1)) < 20.0, last
+
+
+PARAMS_SCRIPT = r"""
+set -eo pipefail
+source "$VERIFY_ROOT/env.sh"
+source "$INSTALL/setup.bash"
+cd "$WORK"
+setsid ros2 launch flexlink_bringup sim.launch.py mode:=lockstep model:=fem preset:=link1 \
+  gains:="$REPO/config/gains/thesis_ga.yaml" runs_dir:="$WORK/runs" > "$WORK/launch.log" 2>&1 &
+LAUNCH=$!
+echo $LAUNCH > "$WORK/launch.pid"
+trap 'kill -INT -- -$LAUNCH 2>/dev/null || true; ros2 daemon stop >/dev/null 2>&1 || true' EXIT
+# each node's parameters as it runs with them (tried until the node answers)
+for node in plant amplifier controller recorder; do
+  for _ in $(seq 120); do
+    timeout 60 ros2 param dump "/flexlink/$node" > "$WORK/$node.yaml" 2>/dev/null && break
+    sleep 0.5
+  done
+done
+for _ in $(seq 60); do [ -n "$(ls "$WORK/runs" 2>/dev/null)" ] && break; sleep 0.5; done
+echo "== runs"; ls "$WORK/runs"
+kill -INT -- -$LAUNCH
+for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
+kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
+trap - EXIT
+ros2 daemon stop >/dev/null 2>&1 || true
+echo "== done"
+"""
+
+
+# A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)
+@pytest.mark.timeout(2100)
+def test_ros2_launch_gives_the_nodes_flexlink_ups_parameters(tmp_path: Path, install: Path) -> None:
+    """The launch's arguments reach the nodes as ``flexlink up``'s flags (write_overrides).
+
+    Lockstep: plant mode, amplifier and controller on sim time, strict tick order; model,
+    preset and gains; one nonzero graph_id; the recorder's bag in runs_dir under its own name.
+    """
+    out = _run(PARAMS_SCRIPT, tmp_path, install, 850)
+
+    def params(node: str) -> dict:
+        dump = yaml.safe_load((tmp_path / f"{node}.yaml").read_text())
+        assert dump, (node, out[-4000:])
+        return dump[f"/flexlink/{node}"]["ros__parameters"]
+
+    plant, amplifier, controller = params("plant"), params("amplifier"), params("controller")
+    assert (plant["mode"], plant["model"], plant["continuous"]) == ("lockstep", "fem", False)
+    assert plant["preset"] == amplifier["preset"] == controller["preset"] == "link1"
+    assert amplifier["use_sim_time"] is True and controller["use_sim_time"] is True
+    assert controller["strict_tick_order"] is True and controller["continuous"] is False
+    assert amplifier["thread_priority"] == controller["thread_priority"] == 0  # not continuous
+    gains = yaml.safe_load((ROOT / "config" / "gains" / "thesis_ga.yaml").read_text())
+    expected = gains["/flexlink/controller"]["ros__parameters"]
+    assert {k: controller[k] for k in ("kp", "kd", "kf")} == {
+        k: expected[k] for k in ("kp", "kd", "kf")
+    }
+    assert plant["graph_id"] == amplifier["graph_id"] == controller["graph_id"] != 0
+    recorder = params("recorder")
+    assert recorder["output_dir"] == str(tmp_path / "runs")
+    assert (recorder["scenario"], recorder["bag_name"]) == ("lockstep_launch", "")
+    bags = [p.name for p in (tmp_path / "runs").iterdir()]
+    assert len(bags) == 1 and re.fullmatch(r"\d{8}_\d{6}_lockstep_launch", bags[0]), bags
 
 
 def test_mcap_doctor_finds_no_error_in_a_bag(tmp_path: Path) -> None:

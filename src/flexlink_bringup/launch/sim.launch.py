@@ -1,5 +1,5 @@
 """The 1 kHz flexlink graph for a full ROS 2 install: plant (or driver), amplifier, controller,
-recorder and optionally the Foxglove bridge, from the same YAML as ``flexlink up``.
+recorder and optionally the Foxglove bridge, from the same graph definition as ``flexlink up``.
 
     ros2 launch flexlink_bringup sim.launch.py
     ros2 launch flexlink_bringup sim.launch.py mode:=lockstep gains:=/path/to/thesis_bfo.yaml
@@ -20,6 +20,17 @@ launch shuts down (no half graph left running). The nodes run with the middlewar
 ``flexlink up`` (``flexlink_bringup.graph.graph_environment``: the Fast DDS transport profile
 ``config/fastdds.xml``, unless you chose Fast DDS profiles yourself).
 
+The graph is ``flexlink up``'s (``flexlink_bringup.graph``): the arguments become a
+``GraphOptions``; ``write_overrides`` writes what they set (the plant's or driver's ``mode``,
+``model``, ``continuous``; the graph-wide ``preset``; ``use_sim_time`` of amplifier and
+controller in lockstep, the controller's ``strict_tick_order`` and ``continuous``, their
+``thread_priority`` in continuous mode; ``graph_id``) into an ``overrides.yaml`` in a new
+temporary directory ``$TMPDIR/flexlink_launch_*``, which is left in place after the launch (to
+read what the graph ran with); ``graph_processes`` gives the processes, each started with
+``--params-file`` config/graph.yaml, the gains file and that overrides file, in this order. The
+recorder writes its bag into ``runs_dir`` as ``<YYYYmmdd_HHMMSS>_<scenario>`` (UTC), the
+scenario being ``<mode>_continuous`` or ``<mode>_launch``.
+
 One graph per domain, as ``flexlink up``: the launch first listens ``discovery_wait`` seconds
 (default 4, or ``$FLEXLINK_DISCOVERY_WAIT_S``) for a flexlink graph already on the ROS domain
 and refuses to start when it sees one; the graph's plant, amplifier and controller get a random
@@ -27,16 +38,23 @@ and refuses to start when it sees one; the graph's plant, amplifier and controll
 """
 
 import os
+import tempfile
+from pathlib import Path
 
-from flexlink_bringup.graph import CONTINUOUS_PRIORITY, graph_environment, new_graph_id
+from flexlink_bringup.graph import (
+    GraphOptions,
+    graph_environment,
+    graph_processes,
+    new_graph_id,
+    params_files,
+    write_overrides,
+)
+from flexlink_bringup.launcher import ProcessSpec
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable, Shutdown
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
-
-NAMESPACE = "flexlink"
 
 
 def _refuse_a_second_graph(context: LaunchContext) -> list:
@@ -54,31 +72,61 @@ def _refuse_a_second_graph(context: LaunchContext) -> list:
     return []
 
 
+def _graph_options(context: LaunchContext) -> GraphOptions:
+    """Return the ``GraphOptions`` of the launch arguments (``flexlink up``'s flags)."""
+
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    mode = arg("mode")
+    continuous = arg("continuous") == "true" and mode == "realtime"
+    record = arg("record") == "true"
+    # The recorder's output_dir through the overrides file, not GraphOptions.run_dir: that is
+    # flexlink up's run directory, whose bag is always named "bag"; the launch's recorder names
+    # its bag itself (<YYYYmmdd_HHMMSS>_<scenario>) inside runs_dir.
+    return GraphOptions(
+        mode=mode,
+        plant=arg("plant"),
+        record=record,
+        view=arg("view") == "true",
+        gains=Path(arg("gains")),
+        preset=arg("preset"),
+        model=arg("model"),
+        params={"recorder": {"output_dir": arg("runs_dir")}} if record else {},
+        scenario=f"{mode}_continuous" if continuous else f"{mode}_launch",
+        graph_id=new_graph_id(),
+        continuous=continuous,
+    )
+
+
+def _node(spec: ProcessSpec) -> Node:
+    """The launch_ros ``Node`` of one process of the graph: the whole launch ends with it
+    unless it is optional (recorder, bridge)."""
+    return Node(
+        package=spec.package,
+        executable=spec.executable,
+        # --ros-args -r __ns:=/flexlink --params-file graph.yaml --params-file gains ...
+        arguments=list(spec.arguments),
+        additional_env=dict(spec.env) or None,
+        output="screen",
+        on_exit=None if spec.optional else Shutdown(reason=f"the {spec.executable} exited"),
+    )
+
+
+def _graph(context: LaunchContext) -> list:
+    """Write the overrides and return one ``Node`` per process of ``flexlink up``'s graph."""
+    opts = _graph_options(context)
+    opts.validate()  # a bad argument (a gains file that is not there) before anything is written
+    overrides = Path(tempfile.mkdtemp(prefix="flexlink_launch_")) / "overrides.yaml"
+    files = params_files(opts, write_overrides(opts, overrides))
+    # the children inherit the launch's environment, with the middleware settings that the
+    # SetEnvironmentVariable actions (generate_launch_description) put there before this runs
+    return [_node(spec) for spec in graph_processes(opts, files)]
+
+
 def generate_launch_description() -> LaunchDescription:
     share = FindPackageShare("flexlink_bringup")
-    graph_yaml = PathJoinSubstitution([share, "config", "graph.yaml"])
     default_gains = PathJoinSubstitution([share, "config", "gains", "quanser_stage2_ga.yaml"])
-    mode = LaunchConfiguration("mode")
-    model = LaunchConfiguration("model")
-    preset = LaunchConfiguration("preset")
-    gains = LaunchConfiguration("gains")
-    plant = LaunchConfiguration("plant")
-    lockstep = PythonExpression(["'", mode, "' == 'lockstep'"])
-    graph = {"graph_id": new_graph_id()}
-    sim_time = {"use_sim_time": lockstep, **graph}
-    continuous = PythonExpression(
-        ["'", LaunchConfiguration("continuous"), "' == 'true' and '", mode, "' == 'realtime'"]
-    )
-    # continuous: controller and amplifier answer on time on a busy machine (graph.py)
-    priority = PythonExpression([str(CONTINUOUS_PRIORITY), " if ", continuous, " else 0"])
-    plant_overrides = {
-        "mode": mode,
-        "model": model,
-        "preset": preset,
-        "continuous": continuous,
-        **graph,
-    }
-
     args = [
         DeclareLaunchArgument(
             "mode",
@@ -139,89 +187,11 @@ def generate_launch_description() -> LaunchDescription:
             description="start the Foxglove bridge",
         ),
     ]
-    nodes = [
-        Node(
-            package="flexlink_sim",
-            executable="plant",
-            name="plant",
-            on_exit=Shutdown(reason="the plant exited"),
-            namespace=NAMESPACE,
-            parameters=[graph_yaml, plant_overrides],
-            output="screen",
-            condition=IfCondition(PythonExpression(["'", plant, "' == 'sim'"])),
-        ),
-        Node(
-            package="flexlink_hardware",
-            executable="driver",
-            name="driver",
-            on_exit=Shutdown(reason="the driver exited"),
-            namespace=NAMESPACE,
-            # the rig's preset as the sim plant's (graph.yaml has no driver section): the
-            # encoder's counts per revolution, the limit switches and L come from it
-            parameters=[
-                graph_yaml,
-                {"mode": mode, "preset": preset, "continuous": continuous, **graph},
-            ],
-            output="screen",
-            condition=IfCondition(PythonExpression(["'", plant, "' == 'driver'"])),
-        ),
-        Node(
-            package="flexlink_sim",
-            executable="amplifier",
-            name="amplifier",
-            on_exit=Shutdown(reason="the amplifier exited"),
-            namespace=NAMESPACE,
-            parameters=[graph_yaml, sim_time, {"preset": preset, "thread_priority": priority}],
-            output="screen",
-        ),
-        Node(
-            package="flexlink_control",
-            executable="controller",
-            name="controller",
-            on_exit=Shutdown(reason="the controller exited"),
-            namespace=NAMESPACE,
-            output="screen",
-            parameters=[
-                graph_yaml,
-                gains,
-                sim_time,
-                {
-                    "strict_tick_order": lockstep,
-                    "continuous": continuous,
-                    "preset": preset,
-                    "thread_priority": priority,
-                },
-            ],
-        ),
-        Node(
-            package="flexlink_record",
-            executable="recorder",
-            name="recorder",
-            namespace=NAMESPACE,
-            output="screen",
-            parameters=[
-                {
-                    "output_dir": LaunchConfiguration("runs_dir"),
-                    "scenario": PythonExpression(
-                        ["'", mode, "_continuous' if ", continuous, " else '", mode, "_launch'"]
-                    ),
-                }
-            ],
-            condition=IfCondition(LaunchConfiguration("record")),
-        ),
-        Node(
-            package="flexlink_record",
-            executable="foxglove_bridge",
-            name="foxglove_bridge",
-            namespace=NAMESPACE,
-            output="screen",
-            condition=IfCondition(LaunchConfiguration("view")),
-        ),
-    ]
     middleware = [
         SetEnvironmentVariable(name, value)
         for name, value in graph_environment(os.environ).items()
         if os.environ.get(name) != value
     ]
     check = OpaqueFunction(function=_refuse_a_second_graph)
-    return LaunchDescription([*args, *middleware, check, *nodes])
+    graph = OpaqueFunction(function=_graph)
+    return LaunchDescription([*args, *middleware, check, graph])
