@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+import yaml
 from flexlink_bringup.graph import GraphOptions, config_path, params_for, write_overrides
 
 GRAPH_NODES = ("plant", "driver", "controller", "amplifier")  # the nodes with a preset
@@ -28,3 +30,27 @@ def test_without_a_preset_the_graph_file_decides(tmp_path: Path) -> None:
     assert set(presets.values()) == {params_for([config_path("graph.yaml")], "plant")["preset"]}
     overrides = (tmp_path / "overrides.yaml").read_text()
     assert "preset" not in overrides
+
+
+def test_without_mode_flag_the_graph_file_decides_the_mode(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`flexlink up` without --mode runs the plant's mode of config/graph.yaml (CLI defaults
+    let the YAML decide); --mode still wins."""
+    import argparse  # noqa: PLC0415
+
+    from flexlink_bringup.commands.up import add_arguments, run_mode  # noqa: PLC0415
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).mode is None
+    shipped = params_for([config_path("graph.yaml")], "plant")["mode"]
+    assert run_mode(parser.parse_args([])) == shipped == "realtime"
+    own = tmp_path / "config"
+    own.mkdir()
+    graph = yaml.safe_load(config_path("graph.yaml").read_text())
+    graph["/flexlink/plant"]["ros__parameters"]["mode"] = "lockstep"
+    (own / "graph.yaml").write_text(yaml.safe_dump(graph))
+    monkeypatch.setenv("FLEXLINK_CONFIG_DIR", str(own))
+    assert run_mode(parser.parse_args([])) == "lockstep"
+    assert parser.parse_args(["--mode", "realtime"]).mode == "realtime"

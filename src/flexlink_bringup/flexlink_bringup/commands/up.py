@@ -54,9 +54,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--mode",
         choices=("realtime", "lockstep"),
-        default="realtime",
+        default=None,
         help="realtime: 1 kHz wall-clock deadlines; lockstep: tick by tick on "
-        "sim time, as fast as the graph allows (default: realtime)",
+        "sim time, as fast as the graph allows (default: the plant's mode in config/graph.yaml, "
+        "realtime as shipped)",
     )
     parser.add_argument(
         "--duration", type=float, default=2.0, metavar="S", help="episode length [s] (default 2)"
@@ -246,6 +247,18 @@ def _check_flags(args: argparse.Namespace) -> None:
         raise ValueError(f"--max-saturation {args.max_saturation!r} must be a number >= 0")
 
 
+def run_mode(args: argparse.Namespace) -> str:
+    """Return the run's mode when ``--mode`` is not given: the plant's (or driver's) in the files.
+
+    The YAML decides (config/graph.yaml ships ``mode: realtime``); a node without one runs
+    realtime, its schema's default.
+    """
+    gains = args.gains if args.gains is not None and Path(args.gains).is_file() else None
+    files = params_files(GraphOptions(gains=gains), None)  # (a missing one: named later)
+    node = "driver" if args.plant == "driver" else "plant"
+    return str(params_for(files, node).get("mode") or "realtime")
+
+
 def _graph_preset(args: argparse.Namespace, files: list[Path]) -> str:
     """Return the run's preset: ``--preset``, else what the files give the plant (or driver).
 
@@ -304,6 +317,8 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError("--open-loop needs --input SIGNAL")
     if args.input:
         _spec(args)  # a bad --amplitude/--f0/--f1 is refused before anything starts
+    if args.mode is None:
+        args.mode = run_mode(args)
     _check_flags(args)
     scenario = _scenario(args)
     opts = GraphOptions(
