@@ -15,6 +15,7 @@ from flexlink_bringup.graph import (
     params_for,
 )
 from flexlink_control.controller_node import CONTROLLER_PARAMS
+from flexlink_sim.amplifier import effective_drive
 from flexlink_sim.amplifier_node import AMPLIFIER_PARAMS
 from flexlink_sim.plant_node import PLANT_PARAMS
 from graph_harness import ROOT
@@ -134,8 +135,6 @@ def test_the_fastdds_profile_sizes_the_shared_memory_transport() -> None:
 
 def test_the_amplifiers_former_parameter_name_mode_still_chooses_its_drive() -> None:
     """``drive`` is the plant's name; ``mode`` (deprecated) wins when set, with a warning."""
-    from flexlink_sim.amplifier_node import effective_drive  # noqa: PLC0415
-
     assert effective_drive("current", "") == ("current", None)
     assert effective_drive("voltage", "") == ("voltage", None)
     drive, warning = effective_drive("current", "voltage")
@@ -143,3 +142,5 @@ def test_the_amplifiers_former_parameter_name_mode_still_chooses_its_drive() -> 
     assert "drive:=voltage" in warning and "'current'" in warning  # names the conflict
     drive, warning = effective_drive("voltage", "voltage")
     assert drive == "voltage" and warning is not None and "conflict" not in warning
+    with pytest.raises(ValueError, match="'torque'"):
+        effective_drive("current", "torque")

@@ -15,7 +15,7 @@ import pytest
 from flexlink_bringup.graph import params_for
 from flexlink_control.episode import simulate_episode
 from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGains
-from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.amplifier import Amplifier, effective_drive
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
@@ -53,7 +53,12 @@ def offline_episode(files: list[Path]):
         derivative_cutoff_hz=float(ctrl_p["derivative_cutoff_hz"]),
         output_limit_v=float(ctrl_p["output_limit_v"]),
     )
-    amplifier = Amplifier(params.amplifier, mode=amp_p["drive"], batch=1, dt_s=dt)
+    amplifier = Amplifier(
+        params.amplifier,
+        mode=effective_drive(amp_p["drive"], amp_p.get("mode", ""))[0],
+        batch=1,
+        dt_s=dt,
+    )
     rec = simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
     return rec, params.link.length_m
 

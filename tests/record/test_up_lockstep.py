@@ -18,7 +18,7 @@ from flexlink_control.tip_feedback import TipFeedbackController, TipFeedbackGain
 from flexlink_record.info import bag_info
 from flexlink_record.reader import BagReader
 from flexlink_record.report import report_bag
-from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.amplifier import Amplifier, effective_drive
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
@@ -49,7 +49,12 @@ def _offline(files: list[Path]):  # the same construction as tests/nodes/test_lo
         derivative_cutoff_hz=float(ctrl_p["derivative_cutoff_hz"]),
         output_limit_v=float(ctrl_p["output_limit_v"]),
     )
-    amplifier = Amplifier(params.amplifier, mode=amp_p["mode"], batch=1, dt_s=dt)
+    amplifier = Amplifier(
+        params.amplifier,
+        mode=effective_drive(amp_p["drive"], amp_p.get("mode", ""))[0],
+        batch=1,
+        dt_s=dt,
+    )
     return simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
 
 

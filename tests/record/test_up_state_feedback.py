@@ -19,7 +19,7 @@ from flexlink_bringup.graph import config_path, params_for
 from flexlink_control.episode import simulate_episode
 from flexlink_control.law import make_controller
 from flexlink_control.state_feedback import StateFeedbackController
-from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.amplifier import Amplifier, effective_drive
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
@@ -47,7 +47,12 @@ def _offline(files: list[Path]) -> Any:
         values, dt_s=dt, length_m=load_preset(str(values["preset"])).link.length_m
     )
     assert isinstance(controller, StateFeedbackController)
-    amplifier = Amplifier(params.amplifier, mode=amp_p["mode"], batch=1, dt_s=dt)
+    amplifier = Amplifier(
+        params.amplifier,
+        mode=effective_drive(amp_p["drive"], amp_p.get("mode", ""))[0],
+        batch=1,
+        dt_s=dt,
+    )
     return simulate_episode(plant, controller, amplifier, SETPOINT_RAD, DURATION_S)
 
 

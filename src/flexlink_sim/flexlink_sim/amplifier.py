@@ -25,7 +25,14 @@ from scipy.signal import lfilter
 
 from flexlink_sim.params import AmplifierParams
 
-__all__ = ["Amplifier", "AmplifierError", "AmplifierOutput", "Watchdog", "thermal_state"]
+__all__ = [
+    "Amplifier",
+    "AmplifierError",
+    "AmplifierOutput",
+    "Watchdog",
+    "effective_drive",
+    "thermal_state",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -323,3 +330,35 @@ class Watchdog:
     def reset(self) -> None:
         """Forget the last feed (expired until fed again)."""
         self._last = None
+
+
+_DRIVES: dict[str, Literal["current", "voltage"]] = {"current": "current", "voltage": "voltage"}
+
+
+def effective_drive(drive: str, mode: str) -> tuple[Literal["current", "voltage"], str | None]:
+    """Return the amplifier node's drive (``current`` or ``voltage``) and a deprecation warning.
+
+    The rule of its parameters, shared by the node and by whoever rebuilds it offline from the
+    parameter files (``flexlink analyze``, the tests).
+
+    ``drive`` is the parameter (the plant's name for the same choice, one graph-wide key);
+    ``mode`` its former name, empty when not set. A set ``mode`` wins, so that a script or
+    parameter file written for the old name keeps its meaning; the warning says so (and names a
+    conflict with ``drive``).
+
+    Raises
+    ------
+    AmplifierError
+        When the chosen value is neither ``current`` nor ``voltage`` (names it).
+    """
+    chosen = mode or drive
+    value = _DRIVES.get(chosen)
+    if value is None:
+        name = "mode" if mode else "drive"
+        raise AmplifierError(f"amplifier {name} {chosen!r} is not one of current, voltage")
+    if not mode:
+        return value, None
+    conflict = f" (drive is {drive!r}: {mode!r} is used)" if mode != drive else ""
+    return value, (
+        f"parameter mode is deprecated: set drive:={mode} instead (the plant's name){conflict}"
+    )

@@ -66,7 +66,7 @@ _Answer = tuple[int, TimeMsg, float, float, bool, str]
 #: How many recent normal answers are kept for repeated ticks.
 _CACHE = 8
 
-__all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "effective_drive", "main"]
+__all__ = ["AMPLIFIER_PARAMS", "AmplifierNode", "main"]
 
 #: Parameter schema of the amplifier node.
 AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
@@ -138,22 +138,6 @@ AMPLIFIER_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
-def effective_drive(drive: str, mode: str) -> tuple[str, str | None]:
-    """Return the amplifier's drive (``current`` or ``voltage``) and a deprecation warning.
-
-    ``drive`` is the parameter (the plant's name for the same choice, one graph-wide key);
-    ``mode`` its former name, empty when not set. A set ``mode`` wins, so that a script or
-    parameter file written for the old name keeps its meaning; the warning says so (and names a
-    conflict with ``drive``).
-    """
-    if not mode:
-        return drive, None
-    conflict = f" (drive is {drive!r}: {mode!r} is used)" if mode != drive else ""
-    return mode, (
-        f"parameter mode is deprecated: set drive:={mode} instead (the plant's name){conflict}"
-    )
-
-
 class AmplifierNode(Node):
     """The amplifier model between ``motor_voltage`` and ``motor_drive``."""
 
@@ -162,7 +146,7 @@ class AmplifierNode(Node):
         self.values = declare_parameters(self, AMPLIFIER_PARAMS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        from flexlink_sim.amplifier import Amplifier, Watchdog  # noqa: PLC0415
+        from flexlink_sim.amplifier import Amplifier, Watchdog, effective_drive  # noqa: PLC0415
         from flexlink_sim.params import load_preset  # noqa: PLC0415
 
         v = self.values
@@ -172,7 +156,7 @@ class AmplifierNode(Node):
         params = load_preset(str(v["preset"]))
         self.amp = Amplifier(
             params.amplifier,
-            mode=self.drive,  # type: ignore[arg-type]
+            mode=self.drive,
             batch=1,
             dt_s=1.0 / float(v["sample_rate_hz"]),
         )

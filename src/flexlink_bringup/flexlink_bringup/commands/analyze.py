@@ -24,7 +24,7 @@ import numpy as np
 from flexlink_control.analysis import NONLINEAR_PARTS, analyze_loop, closed_loop, step_response
 from flexlink_control.episode import simulate_episode
 from flexlink_control.law import LAWS, make_controller
-from flexlink_sim.amplifier import Amplifier
+from flexlink_sim.amplifier import Amplifier, effective_drive
 from flexlink_sim.model import ModelConfig
 from flexlink_sim.params import load_preset
 from flexlink_sim.plant import Plant
@@ -151,7 +151,8 @@ def analyze_gains(
     )
     plant = Plant(params, config, dt, batch=1, noise_seed=None)
     ctrl = make_controller(values, dt_s=dt, length_m=params.link.length_m, batch=1)
-    amp = Amplifier(params.amplifier, mode=str(amp_p["mode"]), batch=1, dt_s=dt)  # type: ignore[arg-type]
+    drive, _ = effective_drive(str(amp_p["drive"]), str(amp_p.get("mode", "")))
+    amp = Amplifier(params.amplifier, mode=drive, batch=1, dt_s=dt)
     loop = closed_loop(plant, ctrl, amp, zero_delay=zero_delay, command_delay_ticks=delay_ticks)
     result = analyze_loop(loop)
     # the simulated (nonlinear) episode: quantized sensors, clips, limits, as the tuner runs it
