@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,11 @@ from std_srvs.srv import SetBool
 
 from flexlink_msgs.srv import ResetEpisode, RunEpisode
 
-__all__ = ["GraphClient", "GraphClientError", "TickRecorder"]
+__all__ = ["RETRY_S", "GraphClient", "GraphClientError", "TickRecorder"]
+
+#: How long an idempotent request waits for its answer before it is sent again [s] (then twice
+#: as long each time): :meth:`GraphClient.call_again_until_answered`.
+RETRY_S = 2.0
 
 
 class GraphClientError(RuntimeError):
@@ -200,6 +205,47 @@ class GraphClient:
             raise self.error(f"{what}: the call failed ({future.exception()!r})")
         return result
 
+    def call_again_until_answered(
+        self,
+        send: Callable[[], Future],
+        what: str,
+        timeout_s: float,
+        retry_s: float = RETRY_S,
+    ) -> Any:
+        """Send an idempotent request, and send it again while no answer came; return the answer.
+
+        A service answer can be lost to a discovery race of the middleware: the server answers
+        before its response writer has matched this client's response reader, logs "failed to
+        send response (timeout): client will not receive response" and the client waits forever
+        (rmw_fastrtps, ros2/rmw_fastrtps#842; seen in a loaded CI run on a plant's first
+        ``reset_episode``). Only for requests that may run twice (reset with no episode
+        running, parameter sets and gets, enable): ``send()`` makes a new call after
+        ``retry_s``, then twice as long each time, until ``timeout_s`` [s]; the first answer of
+        any of them is returned. Raises ``error`` naming ``what`` after ``timeout_s``.
+        """
+        deadline = time.monotonic() + timeout_s
+        futures = [send()]
+        wait = retry_s
+        next_send = time.monotonic() + wait
+        while not any(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                raise self.error(f"{what}: no answer within {timeout_s:.0f} s")
+            if now >= next_send:
+                self.node.get_logger().warning(
+                    f"{what}: no answer after {wait:.0f} s, asking again (an answer lost to the "
+                    "middleware's discovery race, ros2/rmw_fastrtps#842)"
+                )
+                futures.append(send())
+                wait *= 2.0
+                next_send = now + wait
+            self.spin(0.05)
+        done = next(f for f in futures if f.done())
+        result = done.result()
+        if result is None:
+            raise self.error(f"{what}: the call failed ({done.exception()!r})")
+        return result
+
     def missing_services(self) -> list[str]:
         """Return the names of the plant's episode services that are not available yet."""
         return [
@@ -220,8 +266,10 @@ class GraphClient:
         if not self.spin_until(self.controller_params.services_are_ready, timeout_s):
             raise self.error("the controller's parameter services are not available")
         params = [Parameter(k, Parameter.Type.DOUBLE, float(v)) for k, v in values.items()]
-        resp = self.call(
-            self.controller_params.set_parameters(params), "controller set_parameters", timeout_s
+        resp = self.call_again_until_answered(
+            lambda: self.controller_params.set_parameters(params),
+            "controller set_parameters",
+            timeout_s,
         )
         bad = [
             f"{p.name}={p.value}: {r.reason}"
@@ -246,7 +294,10 @@ class GraphClient:
             setpoint_rad=float(setpoint_rad),
             duration_s=float(duration_s),
         )
-        resp = self.call(self.reset_client.call_async(req), "reset_episode", timeout_s)
+        # a reset may run twice (no episode runs before its answer): asked again if unanswered
+        resp = self.call_again_until_answered(
+            lambda: self.reset_client.call_async(req), "reset_episode", timeout_s
+        )
         if not resp.success:
             raise self.error(f"reset_episode refused: {resp.message}")
         return str(resp.message)
@@ -254,8 +305,8 @@ class GraphClient:
     def enable_amplifier(self, enable: bool = True, timeout_s: float = 10.0) -> str:
         """Call ``<ns>/amplifier/enable`` (clears a latched watchdog fault); return its message."""
         self._ready(self.enable_client, timeout_s, self.enable_client.srv_name)
-        resp = self.call(
-            self.enable_client.call_async(SetBool.Request(data=enable)),
+        resp = self.call_again_until_answered(
+            lambda: self.enable_client.call_async(SetBool.Request(data=enable)),
             "amplifier enable",
             timeout_s,
         )
@@ -314,8 +365,10 @@ class GraphClient:
         while time.monotonic() < deadline:
             for client in self.plant_params.values():
                 if client.services_are_ready():
-                    resp = self.call(
-                        client.get_parameters(list(names)), "plant get_parameters", timeout_s
+                    resp = self.call_again_until_answered(
+                        partial(client.get_parameters, list(names)),
+                        "plant get_parameters",
+                        timeout_s,
                     )
                     return {
                         n: parameter_value_to_python(v)
