@@ -150,8 +150,13 @@ async def _parameters(port: int, plant: FakePlant) -> tuple[dict[str, Any], dict
             return next((op for op in client.json_ops if op.get("id") == request_id), None)
 
         # The bridge discovers the node through the graph; ask until its parameters show up.
+        # Until it has discovered the node's parameter services it answers at once with none, so
+        # this waits on a deadline (a loaded CI run needed more than 50 quick tries: ~6 s).
         got: dict[str, Any] = {}
-        for attempt in range(50):
+        deadline = time.monotonic() + 60.0
+        attempt = 0
+        while time.monotonic() < deadline:
+            attempt += 1
             rid = f"get{attempt}"
             await client.send({"op": "getParameters", "parameterNames": [], "id": rid})
             await client.until(lambda rid=rid: reply(rid) is not None)
@@ -176,6 +181,8 @@ def test_node_parameters_are_visible_and_settable(
 ) -> None:
     port, _proc = bridge
     got, after = asyncio.run(_parameters(port, plant))
+    # (on a failure: every parameter the bridge did return, e.g. another /flexlink/plant's)
+    assert "/flexlink/plant.kp" in got, sorted(got)
     assert got["/flexlink/plant.kp"]["value"] == 2.5
     assert got["/flexlink/plant.model"]["value"] == "amm"
     assert after["/flexlink/plant.kp"]["value"] == 4.0
