@@ -305,8 +305,13 @@ class FoxgloveBridgeNode(Node):
                 found.append(fqn)
         return sorted(found)
 
-    def _start_fetch(self, names: list[str], on_done: Callable[[list[FoxParameter]], None]) -> None:
-        """Fetch parameters (all of every node when ``names`` is empty); executor thread only."""
+    def _start_fetch(
+        self, names: list[str], on_done: Callable[[list[FoxParameter]], None]
+    ) -> _Fetch:
+        """Fetch parameters (all of every node when ``names`` is empty); executor thread only.
+
+        Returns the fetch, whose ``result`` grows as the nodes answer.
+        """
         fetch = _Fetch(on_done)
         wanted: dict[str, list[str]] = {}
         if names:
@@ -329,6 +334,7 @@ class FoxgloveBridgeNode(Node):
                 future = clients.list.call_async(ListParameters.Request(depth=0))
                 future.add_done_callback(partial(self._on_listed, clients, node, fetch))
         fetch.start()
+        return fetch
 
     def _on_listed(self, clients: _ParamClients, node: str, fetch: _Fetch, future: Future) -> None:
         response = future.result()
@@ -365,15 +371,16 @@ class FoxgloveBridgeNode(Node):
         Waits at most ``parameter_timeout_s`` and returns what arrived by then.
         """
         event = threading.Event()
-        box: list[list[FoxParameter]] = []
+        fetches: list[_Fetch] = []
 
-        def on_done(params: list[FoxParameter]) -> None:
-            box.append(list(params))
+        def on_done(_params: list[FoxParameter]) -> None:
             event.set()
 
-        self.wake(lambda: self._start_fetch(names, on_done))
+        self.wake(lambda: fetches.append(self._start_fetch(names, on_done)))
         event.wait(float(self.get_parameter("parameter_timeout_s").value))
-        return box[0] if box else []
+        # what arrived by then: a node that never answers (a process killed without leaving the
+        # graph) must not hide the others' parameters
+        return list(fetches[0].result) if fetches else []
 
     def set_parameters_blocking(self, params: list[FoxParameter]) -> list[FoxParameter]:
         """Forward a Foxglove parameter update to the owning nodes; return their new values."""
