@@ -122,7 +122,18 @@ def _run(script: str, work: Path, install: Path, timeout_s: float) -> str:
     return out
 
 
-SCRIPT = r"""
+#: The end of every launch script: stop the launch with SIGINT (it must end within 10 s).
+STOP_LAUNCH = r"""kill -INT -- -$LAUNCH
+for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
+kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
+trap - EXIT
+ros2 daemon stop >/dev/null 2>&1 || true
+echo "== done"
+"""
+
+
+SCRIPT = (
+    r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
 source "$INSTALL/setup.bash"
@@ -161,13 +172,9 @@ for _ in $(seq 20); do timeout 60 ros2 param get /flexlink/controller kp && brea
 echo "== param set out of range"; timeout 60 ros2 param set /flexlink/controller kp 1000.0 || true
 echo "== param set in range"; timeout 60 ros2 param set /flexlink/controller kp 12.5
 timeout 60 ros2 param get /flexlink/controller kp
-kill -INT -- -$LAUNCH
-for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
-kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
-trap - EXIT
-ros2 daemon stop >/dev/null 2>&1 || true
-echo "== done"
 """
+    + STOP_LAUNCH
+)
 
 
 # A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)
@@ -191,7 +198,8 @@ def test_ros2_run_launch_topic_param(tmp_path: Path, install: Path) -> None:
     assert "Set parameter successful" in out and "Double value is: 12.5" in out
 
 
-CONTINUOUS_SCRIPT = r"""
+CONTINUOUS_SCRIPT = (
+    r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
 source "$INSTALL/setup.bash"
@@ -246,13 +254,9 @@ for attempt in 1 2 3; do
     || true
   grep -q "settled: true" "$WORK/action.txt" && break
 done
-kill -INT -- -$LAUNCH
-for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
-kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
-trap - EXIT
-ros2 daemon stop >/dev/null 2>&1 || true
-echo "== done"
 """
+    + STOP_LAUNCH
+)
 
 
 # A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)
@@ -291,7 +295,8 @@ def test_ros2_launch_continuous_param_echo_action(tmp_path: Path, install: Path)
     assert settling is None or 0.0 < float(settling.group(1)) < 20.0, last
 
 
-PARAMS_SCRIPT = r"""
+PARAMS_SCRIPT = (
+    r"""
 set -eo pipefail
 source "$VERIFY_ROOT/env.sh"
 source "$INSTALL/setup.bash"
@@ -310,13 +315,9 @@ for node in plant amplifier controller recorder; do
 done
 for _ in $(seq 60); do [ -n "$(ls "$WORK/runs" 2>/dev/null)" ] && break; sleep 0.5; done
 echo "== runs"; ls "$WORK/runs"
-kill -INT -- -$LAUNCH
-for _ in $(seq 40); do kill -0 $LAUNCH 2>/dev/null || break; sleep 0.25; done
-kill -0 $LAUNCH 2>/dev/null && { echo "launch still running 10 s after SIGINT"; exit 1; }
-trap - EXIT
-ros2 daemon stop >/dev/null 2>&1 || true
-echo "== done"
 """
+    + STOP_LAUNCH
+)
 
 
 # A hang guard, not a speed check; the first of these tests also builds the workspace (`install`)

@@ -103,15 +103,34 @@ def test_thesis_bfo_gains_on_link2_are_unsafe_on_the_graph_too(graph: None) -> N
     np.testing.assert_allclose(score.fitness, batch.score(batch.simulate(bfo[None, :])), rtol=1e-12)
 
 
-def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
+def _tuner_command(tmp_path: Path, out: Path, max_generations: int) -> list[str]:
+    """``ros2 run flexlink_tuning tuner`` for a GA of 4 on this module's episode, into ``out``."""
     exe = find_executable("flexlink_tuning", "tuner")
     assert exe is not None, "ros2 run flexlink_tuning tuner: not installed"
     raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
     raw["episode"].update(duration_s=EPISODE.duration_s)
-    raw["ga"].update(population=4, max_generations=2)
+    raw["ga"].update(population=4, max_generations=max_generations)
     settings = tmp_path / "tuning.yaml"
     settings.write_text(yaml.safe_dump(raw))
+    return [
+        str(exe),
+        "--ros-args",
+        "-r",
+        "__ns:=/flexlink",
+        "-p",
+        "method:=ga",
+        "-p",
+        f"out_dir:={out}",
+        "-p",
+        f"settings:={settings}",
+        "-p",
+        "timeout_s:=60.0",
+    ]
+
+
+def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
     out = tmp_path / "out"
+    args = _tuner_command(tmp_path, out, max_generations=2)
 
     context = Context()
     rclpy.init(context=context)
@@ -126,22 +145,7 @@ def test_tuner_node_runs_a_ga_on_the_graph(graph: None, tmp_path: Path) -> None:
     )
     node.create_subscription(TuningProgress, "/flexlink/tuning_progress", got.append, qos)
     proc = subprocess.Popen(
-        [
-            str(exe),
-            "--ros-args",
-            "-r",
-            "__ns:=/flexlink",
-            "-p",
-            "method:=ga",
-            "-p",
-            "seed:=4",
-            "-p",
-            f"out_dir:={out}",
-            "-p",
-            f"settings:={settings}",
-            "-p",
-            "timeout_s:=60.0",
-        ],
+        [*args, "-p", "seed:=4"],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -177,28 +181,8 @@ def test_a_signal_stops_the_tuner_node_with_130_and_keeps_its_checkpoint(
     graph: None, tmp_path: Path
 ) -> None:
     """Ctrl-C mid-job: exit code 130, no traceback, the last checkpoint kept (resumable)."""
-    exe = find_executable("flexlink_tuning", "tuner")
-    assert exe is not None, "ros2 run flexlink_tuning tuner: not installed"
-    raw = yaml.safe_load((ROOT / "config" / "tuning.yaml").read_text())
-    raw["episode"].update(duration_s=EPISODE.duration_s)
-    raw["ga"].update(population=4, max_generations=50)
-    settings = tmp_path / "tuning.yaml"
-    settings.write_text(yaml.safe_dump(raw))
     out = tmp_path / "out"
-    args = [
-        str(exe),
-        "--ros-args",
-        "-r",
-        "__ns:=/flexlink",
-        "-p",
-        "method:=ga",
-        "-p",
-        f"out_dir:={out}",
-        "-p",
-        f"settings:={settings}",
-        "-p",
-        "timeout_s:=60.0",
-    ]
+    args = _tuner_command(tmp_path, out, max_generations=50)
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     checkpoint = out / "checkpoint.json"
     try:
